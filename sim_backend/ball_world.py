@@ -1,0 +1,371 @@
+"""The ball world: ball, arena and paddles stepped at about 1 kHz in MuJoCo's threaded batch.
+
+The players' bodies live in a slower world (sim_backend.body_world). Here each paddle is a free
+body whose pose and velocity are written from the player's hand (or the floating-paddle planner)
+before every block of ball substeps; between writes it coasts at constant velocity. Its mass is
+scaled up so the 2.7 g ball's push on it is negligible, as it is on a hand-held paddle.
+
+Contacts are explicit pairs with damping-only references (stiffness 0, damping (1+e)/dt): the
+solver reverses the normal velocity to -e times its value within one substep, which reproduces a
+restitution coefficient at any speed, and speculative contacts (MuJoCo's ENBL_SPECULATIVE) stop
+fast balls from tunnelling. Friction is the same one-step idea: it removes the contact point's slip
+up to the Coulomb cone, which is the sliding/rolling switch of the Nakashima rebound model.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from sim_backend.arena import add_arena
+from sim_backend.contact import friction_impulse
+from sim_backend.dimensions import AIR, BALL, GRAVITY_MPS2, NET, PADDLE, TABLE
+from sim_backend.paddle import BLADE_GEOM, add_paddle
+
+BALL_GEOM = "ball"
+PADDLE_MASS_SCALE = 100.0
+PARK_POS = ((-6.0, -3.0, 0.5), (6.0, 3.0, 0.5))
+
+
+@dataclass(frozen=True)
+class BallPhysics:
+    """Aerodynamic and contact parameters of the ball (see docs/physics.md for the model)."""
+
+    timestep_s: float = 1.0 / 1200.0
+    drag_coefficient: float = 0.45
+    # MuJoCo's Magnus coefficient C_M; its added-mass term cancels 1/2, so lift = rho V (C_M - 1/2) w x v.
+    magnus_coefficient: float = 0.875
+    angular_drag_coefficient: float = 0.075
+    table_restitution: float = 0.915
+    table_friction: float = 0.25
+    paddle_restitution: float = 0.85
+    paddle_friction: float = 0.35
+    net_restitution: float = 0.15
+    net_friction: float = 0.4
+    floor_restitution: float = 0.75
+    floor_friction: float = 0.4
+    speculative: bool = True
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool):
+                continue
+            if not math.isfinite(value) or value < 0:
+                raise ValueError(f"BallPhysics.{f.name} must be a finite non-negative number, got {value!r}")
+        if not 0 < self.timestep_s <= 0.002:
+            raise ValueError(
+                f"BallPhysics.timestep_s must be in (0, 2 ms] for ball contacts, got {self.timestep_s}"
+            )
+        for name in ("table_restitution", "paddle_restitution", "net_restitution", "floor_restitution"):
+            if getattr(self, name) > 1:
+                raise ValueError(f"BallPhysics.{name} must be at most 1, got {getattr(self, name)}")
+
+    @property
+    def lift_coefficient(self) -> float:
+        """Net Magnus coefficient k in F = k rho V (w x v), after MuJoCo's added-mass term."""
+        return self.magnus_coefficient - 0.5
+
+
+def _damping_solref(restitution: float, dt: float) -> list[float]:
+    # Direct (negative) solref: stiffness 0, damping (1+e)/dt, slightly under one step for stability.
+    return [0.0, -(1.0 + restitution) * 0.995 / dt]
+
+
+SOLIMP_STIFF = [0.995, 0.995, 0.001, 0.5, 2.0]
+
+
+def build_ball_spec(n_paddles: int = 2, physics: BallPhysics = BallPhysics()) -> mujoco.MjSpec:
+    """Spec of the ball world: arena, ball (free body first in qpos), then `n_paddles` free paddles."""
+    spec = mujoco.MjSpec()
+    spec.modelname = "ball_world"
+    opt = spec.option
+    opt.timestep = physics.timestep_s
+    opt.gravity = [0.0, 0.0, -GRAVITY_MPS2]
+    opt.density = AIR.density_kgpm3
+    opt.viscosity = AIR.viscosity_pas
+    opt.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    opt.iterations = 30
+    if physics.speculative:
+        opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SPECULATIVE)
+    arena = add_arena(spec, collide=False)
+
+    ball = spec.worldbody.add_body(name="ball", pos=[0, 0, 1.0])
+    ball.add_freejoint(name="ball")
+    ball.explicitinertial = True
+    ball.mass = BALL.mass_kg
+    ball.inertia = [BALL.inertia_kgm2] * 3
+    ball.ipos = [0.0, 0.0, 0.0]
+    ball.iquat = [1.0, 0.0, 0.0, 0.0]
+    ball.add_geom(
+        name=BALL_GEOM,
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[BALL.radius_m, 0, 0],
+        rgba=[1.0, 0.55, 0.1, 1.0],
+        contype=0,
+        conaffinity=0,
+        mass=0.0,
+        density=0.0,
+        fluid_ellipsoid=1,
+        fluid_coefs=[
+            physics.drag_coefficient / 2,
+            0.25,
+            physics.angular_drag_coefficient,
+            1.0,
+            physics.magnus_coefficient,
+        ],
+    )
+    # Explicit pairs decide every ball contact; nothing else in this world collides.
+    dt = physics.timestep_s
+    pairs = [
+        (arena.table, physics.table_restitution, physics.table_friction),
+        (arena.net, physics.net_restitution, physics.net_friction),
+        (arena.posts[0], physics.net_restitution, physics.net_friction),
+        (arena.posts[1], physics.net_restitution, physics.net_friction),
+        (arena.floor, physics.floor_restitution, physics.floor_friction),
+    ]
+    for k in range(n_paddles):
+        body = spec.worldbody.add_body(name=f"paddle{k}", pos=list(PARK_POS[k % 2]), gravcomp=1.0)
+        body.add_freejoint(name=f"paddle{k}")
+        add_paddle(body, f"p{k}_", dims=PADDLE, collide=False)
+        pairs.append((f"p{k}_{BLADE_GEOM}", physics.paddle_restitution, physics.paddle_friction))
+    contact_fields = (
+        (1 << int(mujoco.mjtConDataField.mjCONDATA_FOUND))
+        | (1 << int(mujoco.mjtConDataField.mjCONDATA_FORCE))
+        | (1 << int(mujoco.mjtConDataField.mjCONDATA_DIST))
+        | (1 << int(mujoco.mjtConDataField.mjCONDATA_NORMAL))
+    )
+    for geom, restitution, _friction in pairs:
+        # condim 1: MuJoCo handles the normal impulse; friction is applied by sim_backend.contact.
+        spec.add_pair(
+            name=f"ball_{geom}",
+            geomname1=BALL_GEOM,
+            geomname2=geom,
+            condim=1,
+            solref=_damping_solref(restitution, dt),
+            solimp=SOLIMP_STIFF,
+        )
+        sensor = spec.add_sensor(
+            name=f"contact_{geom}",
+            type=mujoco.mjtSensor.mjSENS_CONTACT,
+            objtype=mujoco.mjtObj.mjOBJ_GEOM,
+            objname=BALL_GEOM,
+            reftype=mujoco.mjtObj.mjOBJ_GEOM,
+            refname=geom,
+        )
+        sensor.intprm[0] = contact_fields
+        sensor.intprm[1] = 0
+        sensor.intprm[2] = 1
+    return spec
+
+
+def build_ball_model(n_paddles: int = 2, physics: BallPhysics = BallPhysics()) -> mujoco.MjModel:
+    """Compiled ball world; paddle masses scaled by PADDLE_MASS_SCALE (see module docstring)."""
+    model = build_ball_spec(n_paddles, physics).compile()
+    for k in range(n_paddles):
+        bid = model.body(f"paddle{k}").id
+        model.body_mass[bid] *= PADDLE_MASS_SCALE
+        model.body_inertia[bid] *= PADDLE_MASS_SCALE
+    return model
+
+
+def quat_to_mat(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices (..., 3, 3) of unit quaternions (..., 4) in (w, x, y, z)."""
+    w, x, y, z = np.moveaxis(np.asarray(q, dtype=float), -1, 0)
+    return np.stack(
+        [
+            np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+            np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+            np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+        ],
+        -2,
+    )
+
+
+SENSOR_WIDTH = 8  # found, force (3), dist, normal (3) per contact sensor
+SURFACE_TABLE, SURFACE_NET, SURFACE_FLOOR = 0, 1, 2
+
+
+def surface_kinds(n_paddles: int) -> np.ndarray:
+    """Surface code per contact pair, in build order: 0 table, 1 net (net and posts), 2 floor, 3+k paddle k."""
+    return np.array(
+        [SURFACE_TABLE, SURFACE_NET, SURFACE_NET, SURFACE_NET, SURFACE_FLOOR]
+        + [3 + k for k in range(n_paddles)]
+    )
+
+
+@dataclass
+class BallContacts:
+    """Contacts found in one `BallWorld.advance` call, one row per contact (at most one per env)."""
+
+    env: np.ndarray  # (c,) env index
+    surface: np.ndarray  # (c,) 0 table, 1 net, 2 floor, 3 + k paddle k
+    t_s: np.ndarray  # (c,) time the ball reached the surface
+    pos: np.ndarray  # (c, 3) ball centre at that time
+    normal: np.ndarray  # (c, 3) unit normal from the surface to the ball
+    vel_in: np.ndarray  # (c, 3) ball velocity before the contact
+    vel_out: np.ndarray  # (c, 3) after it, friction included
+    spin_in: np.ndarray  # (c, 3) world angular velocity before
+    spin_out: np.ndarray  # (c, 3) after
+
+
+class BallWorld:
+    """N ball worlds stepped together; the ball's and paddles' states are live (n, ...) arrays."""
+
+    def __init__(
+        self, n_envs: int, n_paddles: int = 2, physics: BallPhysics = BallPhysics(), nthread: int = 1
+    ) -> None:
+        if n_envs < 1:
+            raise ValueError(f"n_envs must be at least 1, got {n_envs}")
+        self.physics = physics
+        self.n_envs = n_envs
+        self.n_paddles = n_paddles
+        self.model = build_ball_model(n_paddles, physics)
+        self.batch = mujoco.batch.Batch(self.model, n_envs, nthread=nthread)
+        self.qpos = self.batch.bind("qpos")
+        self.qvel = self.batch.bind("qvel")
+        self.time = self.batch.bind("time")
+        self.dt_s = physics.timestep_s
+        self.surface_kind = surface_kinds(n_paddles)
+        friction = [physics.table_friction] + [physics.net_friction] * 3 + [physics.floor_friction]
+        self.surface_friction = np.array(friction + [physics.paddle_friction] * n_paddles)
+
+    # ---- state access -------------------------------------------------------------------------
+    @property
+    def ball_pos(self) -> np.ndarray:
+        return self.qpos[:, 0:3]
+
+    @property
+    def ball_quat(self) -> np.ndarray:
+        return self.qpos[:, 3:7]
+
+    @property
+    def ball_vel(self) -> np.ndarray:
+        return self.qvel[:, 0:3]
+
+    def ball_spin(self) -> np.ndarray:
+        """World-frame angular velocity of the ball (free-joint qvel holds it in the body frame)."""
+        rot = quat_to_mat(self.qpos[:, 3:7])
+        return np.einsum("nij,nj->ni", rot, self.qvel[:, 3:6])
+
+    def paddle_pose(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        a = 7 + 7 * k
+        return self.qpos[:, a : a + 3], self.qpos[:, a + 3 : a + 7]
+
+    def set_ball(self, ids, pos, vel, spin_world=None) -> None:
+        """Place the ball(s) `ids` at `pos` with velocity `vel` and world angular velocity `spin_world`."""
+        ids = np.atleast_1d(np.asarray(ids, dtype=int))
+        pos = np.broadcast_to(np.asarray(pos, dtype=float), (len(ids), 3))
+        vel = np.broadcast_to(np.asarray(vel, dtype=float), (len(ids), 3))
+        spin = np.zeros((len(ids), 3)) if spin_world is None else np.broadcast_to(spin_world, (len(ids), 3))
+        _check_finite("ball position", pos)
+        _check_finite("ball velocity", vel)
+        _check_finite("ball spin", spin)
+        self.qpos[ids, 0:3] = pos
+        self.qpos[ids, 3:7] = (1.0, 0.0, 0.0, 0.0)
+        self.qvel[ids, 0:3] = vel
+        self.qvel[ids, 3:6] = spin  # identity orientation: body frame = world frame
+
+    def set_paddle(self, k: int, ids, pos, quat, vel, angvel_world) -> None:
+        """Write paddle k's pose and velocity in envs `ids` (it coasts at that velocity until the next write)."""
+        ids = np.atleast_1d(np.asarray(ids, dtype=int))
+        n = len(ids)
+        quat = np.broadcast_to(np.asarray(quat, dtype=float), (n, 4))
+        quat = quat / np.linalg.norm(quat, axis=-1, keepdims=True)
+        rot = quat_to_mat(quat)
+        a, v = 7 + 7 * k, 6 + 6 * k
+        self.qpos[ids, a : a + 3] = np.broadcast_to(pos, (n, 3))
+        self.qpos[ids, a + 3 : a + 7] = quat
+        self.qvel[ids, v : v + 3] = np.broadcast_to(vel, (n, 3))
+        self.qvel[ids, v + 3 : v + 6] = np.einsum("nji,nj->ni", rot, np.broadcast_to(angvel_world, (n, 3)))
+
+    def park_paddle(self, k: int, ids) -> None:
+        """Move paddle k out of play (floating players between shots keep theirs elsewhere)."""
+        self.set_paddle(k, ids, PARK_POS[k % 2], (1, 0, 0, 0), (0, 0, 0), (0, 0, 0))
+
+    # ---- stepping -----------------------------------------------------------------------------
+    def advance(self, n_substeps: int) -> BallContacts:
+        """Step every env `n_substeps` substeps in C threads; apply contact friction; return the contacts."""
+        dt = self.dt_s
+        start_qpos = self.qpos.copy()
+        start_qvel = self.qvel.copy()
+        t0 = self.time.copy()
+        rec = self.batch.rollout(n_substeps, record=("qpos", "qvel", "sensordata"))
+        n, k = self.n_envs, n_substeps
+        sensors = rec["sensordata"].reshape(n, k, len(self.surface_kind), SENSOR_WIDTH)
+        pushing = sensors[..., 1] > 0.0  # normal force of each pair at each substep
+        touched = pushing.any(axis=-1)
+        env = np.nonzero(touched.any(axis=-1))[0]
+        if len(env) == 0:
+            return _no_contacts()
+        j = np.argmax(touched[env], axis=-1)  # first substep with a contact
+        pair = np.argmax(sensors[env, j, :, 1], axis=-1)
+        row = sensors[env, j, pair]
+        normal = -row[:, 5:8]  # the sensor's normal points from the ball into the surface
+        dist = row[:, 4]
+        prev_qpos = np.where((j > 0)[:, None], rec["qpos"][env, np.maximum(j - 1, 0)], start_qpos[env])
+        prev_qvel = np.where((j > 0)[:, None], rec["qvel"][env, np.maximum(j - 1, 0)], start_qvel[env])
+        post_qvel = rec["qvel"][env, j]
+        pos_in, vel_in = prev_qpos[:, 0:3], prev_qvel[:, 0:3]
+        spin_in = np.einsum("nij,nj->ni", quat_to_mat(prev_qpos[:, 3:7]), prev_qvel[:, 3:6])
+        surface = self.surface_kind[pair]
+        surface_vel = np.zeros((len(env), 3))
+        for p in range(self.n_paddles):
+            on = surface == 3 + p
+            if np.any(on):
+                a, v = 7 + 7 * p, 6 + 6 * p
+                rot = quat_to_mat(prev_qpos[on, a + 3 : a + 7])
+                omega = np.einsum("nij,nj->ni", rot, prev_qvel[on, v + 3 : v + 6])
+                lever = pos_in[on] - BALL.radius_m * normal[on] - prev_qpos[on, a : a + 3]
+                surface_vel[on] = prev_qvel[on, v : v + 3] + np.cross(omega, lever)
+        v_rel = vel_in - surface_vel
+        approach = np.sum(v_rel * normal, axis=-1)
+        normal_dv = np.sum((post_qvel[:, 0:3] - vel_in) * normal, axis=-1) - dt * (
+            normal @ self.model.opt.gravity
+        )
+        dv, dspin = friction_impulse(v_rel, spin_in, normal, normal_dv, self.surface_friction[pair])
+        # The substeps after the contact ran without the tangential impulse: add its displacement.
+        remaining = (k - j)[:, None] * dt
+        self.qvel[env, 0:3] += dv
+        self.qpos[env, 0:3] += dv * remaining
+        rot_end = quat_to_mat(self.qpos[env, 3:7])
+        spin_end = np.einsum("nij,nj->ni", rot_end, self.qvel[env, 3:6]) + dspin
+        self.qvel[env, 3:6] = np.einsum("nji,nj->ni", rot_end, spin_end)
+        closing = np.maximum(-approach, 1e-9)
+        frac = np.clip(dist / closing, 0.0, dt)
+        t_contact = t0[env] + j * dt + frac
+        return BallContacts(
+            env=env,
+            surface=surface,
+            t_s=t_contact,
+            pos=pos_in + vel_in * frac[:, None],
+            normal=normal,
+            vel_in=vel_in,
+            vel_out=post_qvel[:, 0:3] + dv,
+            spin_in=spin_in,
+            spin_out=spin_in + dspin,
+        )
+
+
+def _no_contacts() -> BallContacts:
+    e3 = np.zeros((0, 3))
+    return BallContacts(np.zeros(0, int), np.zeros(0, int), np.zeros(0), e3, e3, e3, e3, e3, e3)
+
+
+def _check_finite(what: str, a: np.ndarray) -> None:
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{what} must be finite, got {np.asarray(a).tolist()}")
+
+
+def table_contact_height_m() -> float:
+    """Height of the ball centre when it touches the table top."""
+    return TABLE.surface_z_m + BALL.radius_m
+
+
+def net_top_z_m() -> float:
+    return TABLE.surface_z_m + NET.height_m
