@@ -21,6 +21,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
+from sim_backend import quat
 from sim_backend.arena import add_arena
 from sim_backend.contact import friction_impulse
 from sim_backend.dimensions import AIR, BALL, GRAVITY_MPS2, NET, PADDLE, TABLE
@@ -171,6 +172,9 @@ def build_ball_model(n_paddles: int = 2, physics: BallPhysics = BallPhysics()) -
         bid = model.body(f"paddle{k}").id
         model.body_mass[bid] *= PADDLE_MASS_SCALE
         model.body_inertia[bid] *= PADDLE_MASS_SCALE
+    mujoco.mj_setConst(
+        model, mujoco.MjData(model)
+    )  # stale dof_M0 made spinning paddles blow up (implicitfast)
     return model
 
 
@@ -284,18 +288,38 @@ class BallWorld:
         self.qvel[ids, v : v + 3] = np.broadcast_to(vel, (n, 3))
         self.qvel[ids, v + 3 : v + 6] = np.einsum("nji,nj->ni", rot, np.broadcast_to(angvel_world, (n, 3)))
 
+    def set_paddle_one(self, k: int, env: int, pos, quat_wxyz, vel, angvel_world) -> None:
+        """`set_paddle` for one env from plain tuples (the per-frame path of a single match)."""
+        a, v = 7 + 7 * k, 6 + 6 * k
+        q = self.qpos[env]
+        q[a : a + 3] = pos
+        q[a + 3 : a + 7] = quat_wxyz
+        qv = self.qvel[env]
+        qv[v : v + 3] = vel
+        qv[v + 3 : v + 6] = quat.rotate(quat.conj(tuple(quat_wxyz)), tuple(angvel_world))
+
+    def ball_spin_one(self, env: int) -> tuple[float, float, float]:
+        """World angular velocity of one env's ball."""
+        q = self.qpos[env]
+        return quat.rotate((q[3], q[4], q[5], q[6]), tuple(self.qvel[env, 3:6]))
+
     def park_paddle(self, k: int, ids) -> None:
         """Move paddle k out of play (floating players between shots keep theirs elsewhere)."""
         self.set_paddle(k, ids, PARK_POS[k % 2], (1, 0, 0, 0), (0, 0, 0), (0, 0, 0))
 
     # ---- stepping -----------------------------------------------------------------------------
     def advance(self, n_substeps: int) -> BallContacts:
-        """Step every env `n_substeps` substeps in C threads; apply contact friction; return the contacts."""
+        """Step every env `n_substeps` substeps in C threads; apply contact friction; return the contacts.
+
+        Afterwards `substep_qpos` / `substep_qvel` (n, n_substeps, ...) hold the state after each
+        substep, friction included, for callers that sample frames inside the block.
+        """
         dt = self.dt_s
         start_qpos = self.qpos.copy()
         start_qvel = self.qvel.copy()
         t0 = self.time.copy()
         rec = self.batch.rollout(n_substeps, record=("qpos", "qvel", "sensordata"))
+        self.substep_qpos, self.substep_qvel = rec["qpos"], rec["qvel"]
         n, k = self.n_envs, n_substeps
         sensors = rec["sensordata"].reshape(n, k, len(self.surface_kind), SENSOR_WIDTH)
         pushing = sensors[..., 1] > 0.0  # normal force of each pair at each substep
@@ -329,13 +353,17 @@ class BallWorld:
             normal @ self.model.opt.gravity
         )
         dv, dspin = friction_impulse(v_rel, spin_in, normal, normal_dv, self.surface_friction[pair])
-        # The substeps after the contact ran without the tangential impulse: add its displacement.
-        remaining = (k - j)[:, None] * dt
-        self.qvel[env, 0:3] += dv
-        self.qpos[env, 0:3] += dv * remaining
-        rot_end = quat_to_mat(self.qpos[env, 3:7])
-        spin_end = np.einsum("nij,nj->ni", rot_end, self.qvel[env, 3:6]) + dspin
-        self.qvel[env, 3:6] = np.einsum("nji,nj->ni", rot_end, spin_end)
+        # The substeps from the contact on ran without the tangential impulse: add it, and its displacement.
+        after = np.arange(k)[None, :] >= j[:, None]  # (c, k)
+        steps_since = np.maximum(np.arange(k)[None, :] - j[:, None] + 1, 0) * dt
+        sub_qpos, sub_qvel = self.substep_qpos[env], self.substep_qvel[env]
+        sub_qvel[:, :, 0:3] += after[..., None] * dv[:, None, :]
+        sub_qpos[:, :, 0:3] += steps_since[..., None] * dv[:, None, :]
+        rot_sub = quat_to_mat(sub_qpos[:, :, 3:7])
+        sub_qvel[:, :, 3:6] += after[..., None] * np.einsum("nkji,nj->nki", rot_sub, dspin)
+        self.substep_qpos[env], self.substep_qvel[env] = sub_qpos, sub_qvel
+        self.qpos[env, 0:3] = sub_qpos[:, -1, 0:3]
+        self.qvel[env, 0:6] = sub_qvel[:, -1, 0:6]
         closing = np.maximum(-approach, 1e-9)
         frac = np.clip(dist / closing, 0.0, dt)
         t_contact = t0[env] + j * dt + frac

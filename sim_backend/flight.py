@@ -119,7 +119,7 @@ def predict(
     start: BallState,
     physics: BallPhysics = BallPhysics(),
     duration_s: float = 1.5,
-    dt_s: float = 0.004,
+    dt_s: float = 0.008,
     max_bounces: int = 2,
     aero: Aero | None = None,
 ) -> Prediction:
@@ -156,20 +156,26 @@ def predict(
 
 def landing(
     start: BallState, physics: BallPhysics = BallPhysics(), aero: Aero | None = None
-) -> BallState | None:
-    """Where and when the ball first comes down to table height (on the table or not); None if never."""
+) -> tuple[BallState | None, float]:
+    """Where and when the ball first comes down to table height (on the table or not; None if never),
+    and its clearance over the net on the way (ball bottom above the net top; -inf if it never crosses)."""
     aero = aero or Aero.from_physics(physics)
     p, v, w, t = start.pos, start.vel, start.spin, start.t_s
-    dt = 0.004
-    for _ in range(1000):
+    clearance = -math.inf
+    dt = 0.008  # RK2 at 8 ms lands within 1.5 mm of a 0.5 ms integration (measured)
+    for _ in range(500):
         p2, v2, w2 = step(aero, p, v, w, dt)
+        if p[0] * p2[0] <= 0.0 and p[0] != p2[0]:
+            f = p[0] / (p[0] - p2[0])
+            clearance = p[2] + f * (p2[2] - p[2]) - BALL.radius_m - (TABLE.surface_z_m + NET.height_m)
         if p2[2] < CONTACT_Z_M <= p[2] and v2[2] < 0:
             f = (p[2] - CONTACT_Z_M) / (p[2] - p2[2])
-            return BallState(
+            state = BallState(
                 t + f * dt,
                 (p[0] + f * (p2[0] - p[0]), p[1] + f * (p2[1] - p[1]), CONTACT_Z_M),
                 (v[0] + f * (v2[0] - v[0]), v[1] + f * (v2[1] - v[1]), v[2] + f * (v2[2] - v[2])),
                 w2,
             )
+            return state, clearance
         p, v, w, t = p2, v2, w2, t + dt
-    return None
+    return None, clearance

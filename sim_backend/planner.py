@@ -31,7 +31,7 @@ class PlannerConfig:
     hit_after_apex_s: float = 0.03
     min_hit_height_m: float = TABLE.surface_z_m + 0.08
     aim_iterations: int = 6
-    aim_tolerance_m: float = 0.005
+    aim_tolerance_m: float = 0.01
 
 
 @dataclass(frozen=True)
@@ -166,7 +166,9 @@ class RacketPlanner:
                 )
             except ValueError:
                 return None
-            land = landing(BallState(at_hit.t_s, at_hit.pos, impact.vel_out, impact.spin_out), aero=self.aero)
+            land, clearance = landing(
+                BallState(at_hit.t_s, at_hit.pos, impact.vel_out, impact.spin_out), aero=self.aero
+            )
             if land is None:
                 return None
             ex, ey = target[0] - land.pos[0], target[1] - land.pos[1]
@@ -175,14 +177,6 @@ class RacketPlanner:
             aim = (aim[0] + ex, aim[1] + ey, aim[2])
         if impact is None or land is None:
             return None
-        out = predict(
-            BallState(at_hit.t_s, at_hit.pos, impact.vel_out, impact.spin_out),
-            self.physics,
-            duration_s=2.0,
-            max_bounces=1,
-            aero=self.aero,
-        )
-        clearance = out.net_clearance_m if out.net_clearance_m is not None else -math.inf
         return ShotPlan(
             at_hit.t_s, at_hit, impact, (target[0], target[1]), (land.pos[0], land.pos[1]), clearance
         )
@@ -191,13 +185,13 @@ class RacketPlanner:
         """A serve from `at_hit`: first bounce on the server's court, then land as near `target_xy` as it can."""
         sign = side_sign(player)
         best: tuple[float, ShotPlan] | None = None
-        for depth in (0.35, 0.55, 0.8):
+        for depth in (0.3, 0.45, 0.6, 0.8):
             first = (
                 sign * (TABLE.half_length_m - depth),
                 at_hit.pos[1] * 0.5 + target_xy[1] * 0.2,
                 CONTACT_Z_M,
             )
-            for t1 in (0.14, 0.18, 0.22, 0.27, 0.33):
+            for t1 in (0.07, 0.09, 0.11, 0.14, 0.18, 0.23):
                 plan = self._aim(at_hit, first, t1)
                 if plan is None:
                     continue

@@ -1,0 +1,103 @@
+"""Players as the match runner sees them: something that holds a paddle, and maybe a body.
+
+`floating`: a paddle with no body, driven by the analytic racket planner. `humanoid`: the simulated
+humanoid of sim_backend.humanoid; until learned controllers are shipped it holds its ready pose under
+PD control (so it stands, is recorded and baked, but does not return the ball).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from sim_backend.ball_world import BallPhysics
+from sim_backend.flight import BallState
+from sim_backend.floating_player import FloatingPaddlePlayer, PaddleCommand
+from sim_backend.planner import RacketPlanner
+from sim_backend.recording import PlayerInfo
+from sim_backend.settings import PlayerSpec
+
+
+class PlayerRuntime(Protocol):
+    physics: BallPhysics
+
+    def reset(self) -> None: ...
+    def paddle(self, t: float) -> PaddleCommand: ...
+    def step_body(self, dt: float) -> None: ...
+    def body_poses(self) -> tuple[np.ndarray, np.ndarray]: ...
+    def qpos(self) -> np.ndarray: ...
+    def info(self) -> PlayerInfo: ...
+    def can_replan(self, t: float) -> bool: ...
+    def frames_ahead(self, t: float) -> int: ...
+    def plan_return(
+        self, ball: BallState, target_xy, bounced, flight_time_range_s, max_speed, forehand
+    ) -> bool: ...
+    def plan_serve(self, strike: BallState, target_xy: tuple[float, float]) -> bool: ...
+
+
+class FloatingRuntime:
+    """A floating paddle following the planner's strokes."""
+
+    def __init__(self, index: int, spec: PlayerSpec, planner: RacketPlanner) -> None:
+        self.spec = spec
+        self.planner = planner
+        self.physics = planner.physics
+        self.player = FloatingPaddlePlayer(index, planner)
+
+    def reset(self) -> None:
+        self.player.reset()
+
+    def paddle(self, t: float) -> PaddleCommand:
+        return self.player.command(t)
+
+    def step_body(self, dt: float) -> None:
+        """No body to step."""
+
+    def body_poses(self) -> tuple[np.ndarray, np.ndarray]:
+        return np.zeros((0, 3)), np.zeros((0, 4))
+
+    def qpos(self) -> np.ndarray:
+        return np.zeros(0)
+
+    def info(self) -> PlayerInfo:
+        return PlayerInfo("floating", self.spec.handedness, self.spec.height_m)
+
+    def can_replan(self, t: float) -> bool:
+        return not self.player.swinging(t)
+
+    def frames_ahead(self, t: float) -> int:
+        """How many frames the ball world may run before this paddle needs writing again.
+
+        Around a contact (0.1 s before to 0.02 s after) every frame, so the swing is exact; while the
+        paddle moves otherwise two; at rest four.
+        """
+        plan = self.player.plan
+        if plan is not None and plan.t_hit_s - 0.1 < t < plan.t_hit_s + 0.02:
+            return 1
+        segments = self.player.segments
+        return 2 if segments and t < segments[-1].t1 else 4
+
+    def plan_return(self, ball, target_xy, bounced, flight_time_range_s, max_speed, forehand) -> bool:
+        plan = self.player.plan_and_follow(ball, target_xy, bounced, flight_time_range_s, max_speed, forehand)
+        return plan is not None
+
+    def plan_serve(self, strike: BallState, target_xy: tuple[float, float]) -> bool:
+        plan = self.planner.plan_serve(strike, self.player.player, target_xy)
+        if plan is None:
+            return False
+        self.player.follow(plan, strike.t_s - 0.25, forehand=True)
+        return True
+
+
+def make_players(specs, planner: RacketPlanner) -> list[PlayerRuntime]:
+    """Runtimes for the two players of a match."""
+    out: list[PlayerRuntime] = []
+    for i, spec in enumerate(specs):
+        if spec.kind == "floating":
+            out.append(FloatingRuntime(i, spec, planner))
+        else:
+            from sim_backend.humanoid_player import HumanoidRuntime
+
+            out.append(HumanoidRuntime(i, spec, planner))
+    return out

@@ -1,0 +1,159 @@
+"""What to simulate: typed, validated settings for a rally or a match (the add-on's one call takes these)."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from sim_backend.ball_world import BallPhysics
+from sim_backend.dimensions import TABLE
+from sim_backend.skills import check_skill
+
+MODES = ("rally", "match")
+PLAYER_KINDS = ("floating", "humanoid")
+
+
+class SettingsError(ValueError):
+    """Invalid settings; the message names the field."""
+
+
+@dataclass(frozen=True)
+class PlayerSpec:
+    """One player: `floating` (a paddle with no body) or `humanoid`; handedness and height for humanoids."""
+
+    kind: str = "floating"
+    handedness: str = "right"
+    height_m: float = 1.75
+
+    def validate(self, where: str) -> None:
+        if self.kind not in PLAYER_KINDS:
+            raise SettingsError(
+                f"{where}.kind: unknown player kind {self.kind!r}; known: {', '.join(PLAYER_KINDS)}"
+            )
+        if self.handedness not in ("right", "left"):
+            raise SettingsError(f"{where}.handedness must be 'right' or 'left', got {self.handedness!r}")
+        if not (math.isfinite(self.height_m) and 1.4 <= self.height_m <= 2.1):
+            raise SettingsError(f"{where}.height_m must be between 1.4 and 2.1 m, got {self.height_m!r}")
+
+
+@dataclass(frozen=True)
+class Shot:
+    """One directed shot: which player plays it (None: whoever's turn), the skill and the landing target."""
+
+    skill: str
+    target_xy: tuple[float, float]
+    player: int | None = None
+
+    def validate(self, where: str) -> None:
+        try:
+            check_skill(self.skill)
+        except ValueError as e:
+            raise SettingsError(f"{where}.skill: {e}") from None
+        if self.player not in (None, 0, 1):
+            raise SettingsError(f"{where}.player must be 0, 1 or null, got {self.player!r}")
+        x, y = self.target_xy
+        if not (math.isfinite(x) and math.isfinite(y)):
+            raise SettingsError(f"{where}.target must be finite, got {list(self.target_xy)}")
+        if not (abs(x) <= TABLE.half_length_m and abs(y) <= TABLE.half_width_m) or abs(x) < 0.05:
+            raise SettingsError(
+                f"{where}.target {list(self.target_xy)} is off the table: |x| must be in [0.05, "
+                f"{TABLE.half_length_m}] and |y| at most {TABLE.half_width_m} m"
+            )
+        if self.player is not None and (x < 0) == (self.player == 0):
+            raise SettingsError(
+                f"{where}.target {list(self.target_xy)} is on player {self.player}'s own half"
+            )
+
+
+@dataclass(frozen=True)
+class MatchSettings:
+    """A simulation request. `points`: rallies to play (rally mode) or at most this many points (match)."""
+
+    mode: str = "match"
+    points: int = 5
+    n_games: int = 1
+    seed: int = 0
+    players: tuple[PlayerSpec, PlayerSpec] = (PlayerSpec(), PlayerSpec())
+    shots: tuple[Shot, ...] = ()
+    first_server: int = 0
+    rate_hz: float = 120.0
+    max_rally_s: float = 60.0
+    between_points_s: float = 1.0
+    physics: BallPhysics = field(default_factory=BallPhysics)
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        if self.mode not in MODES:
+            raise SettingsError(f"mode: unknown mode {self.mode!r}; known: {', '.join(MODES)}")
+        if not isinstance(self.points, int) or self.points < 1:
+            raise SettingsError(f"points must be a positive integer, got {self.points!r}")
+        if not isinstance(self.n_games, int) or self.n_games < 1 or self.n_games % 2 == 0:
+            raise SettingsError(f"n_games must be a positive odd integer, got {self.n_games!r}")
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise SettingsError(f"seed must be a non-negative integer, got {self.seed!r}")
+        if len(self.players) != 2:
+            raise SettingsError(f"players: need exactly 2 players, got {len(self.players)}")
+        for i, p in enumerate(self.players):
+            p.validate(f"players[{i}]")
+        for i, s in enumerate(self.shots):
+            s.validate(f"shots[{i}]")
+        if self.first_server not in (0, 1):
+            raise SettingsError(f"first_server must be 0 or 1, got {self.first_server!r}")
+        for name, lo, hi in (
+            ("rate_hz", 120.0, 1200.0),
+            ("max_rally_s", 1.0, 600.0),
+            ("between_points_s", 0.0, 10.0),
+        ):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
+                raise SettingsError(f"{name} must be between {lo} and {hi}, got {v!r}")
+        if self.physics.timestep_s * self.rate_hz > 1 / 2:
+            raise SettingsError("rate_hz is too high for the ball timestep")
+
+    def to_dict(self) -> dict:
+        return {
+            "mode": self.mode,
+            "points": self.points,
+            "n_games": self.n_games,
+            "seed": self.seed,
+            "players": [vars(p) for p in self.players],
+            "shots": [
+                {"skill": s.skill, "target": list(s.target_xy), "player": s.player} for s in self.shots
+            ],
+            "first_server": self.first_server,
+            "rate_hz": self.rate_hz,
+            "max_rally_s": self.max_rally_s,
+            "between_points_s": self.between_points_s,
+            "physics": vars(self.physics),
+        }
+
+
+def load_shots(path: str | Path) -> tuple[Shot, ...]:
+    """Read a shot list: JSON `{"shots": [{"skill": ..., "target": [x, y], "player": 0|1|null}, ...]}`."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise SettingsError(f"shots file {str(path)!r} does not exist") from None
+    except json.JSONDecodeError as e:
+        raise SettingsError(f"shots file {str(path)!r} is not valid JSON: {e}") from None
+    items = data.get("shots") if isinstance(data, dict) else None
+    if not isinstance(items, list):
+        raise SettingsError(f"shots file {str(path)!r}: expected an object with a list under 'shots'")
+    shots = []
+    for i, item in enumerate(items):
+        if not isinstance(item, dict) or "skill" not in item or "target" not in item:
+            raise SettingsError(f"shots[{i}]: each shot needs 'skill' and 'target'")
+        target = item["target"]
+        if not (
+            isinstance(target, list) and len(target) == 2 and all(isinstance(v, int | float) for v in target)
+        ):
+            raise SettingsError(f"shots[{i}].target must be [x, y] in metres, got {target!r}")
+        shot = Shot(str(item["skill"]), (float(target[0]), float(target[1])), item.get("player"))
+        shot.validate(f"shots[{i}]")
+        shots.append(shot)
+    return tuple(shots)
