@@ -5,11 +5,12 @@ body whose pose and velocity are written from the player's hand (or the floating
 before every block of ball substeps; between writes it coasts at constant velocity. Its mass is
 scaled up so the 2.7 g ball's push on it is negligible, as it is on a hand-held paddle.
 
-Contacts are explicit pairs with damping-only references (stiffness 0, damping (1+e)/dt): the
-solver reverses the normal velocity to -e times its value within one substep, which reproduces a
-restitution coefficient at any speed, and speculative contacts (MuJoCo's ENBL_SPECULATIVE) stop
-fast balls from tunnelling. Friction is the same one-step idea: it removes the contact point's slip
-up to the Coulomb cone, which is the sliding/rolling switch of the Nakashima rebound model.
+Contacts are explicit pairs with damping-only references (stiffness 0, damping (1+e)/dt) and
+speculative contacts (MuJoCo's ENBL_SPECULATIVE), so even a 35 m/s ball meets the surface within one
+substep and never tunnels. MuJoCo's contact detects the impact and keeps the ball out; the impulse is
+then set exactly, right after that substep: the normal relative velocity reversed with restitution e,
+and Coulomb friction on the contact point's slip up to the cone (the Nakashima rebound model's
+sliding/rolling switch). docs/physics.md says why MuJoCo's own impulse is not kept.
 """
 
 from __future__ import annotations
@@ -172,9 +173,8 @@ def build_ball_model(n_paddles: int = 2, physics: BallPhysics = BallPhysics()) -
         bid = model.body(f"paddle{k}").id
         model.body_mass[bid] *= PADDLE_MASS_SCALE
         model.body_inertia[bid] *= PADDLE_MASS_SCALE
-    mujoco.mj_setConst(
-        model, mujoco.MjData(model)
-    )  # stale dof_M0 made spinning paddles blow up (implicitfast)
+    # Refresh the constants derived from mass (dof_M0, invweight0): stale ones blew up spinning paddles.
+    mujoco.mj_setConst(model, mujoco.MjData(model))
     return model
 
 
@@ -238,6 +238,10 @@ class BallWorld:
         self.surface_kind = surface_kinds(n_paddles)
         friction = [physics.table_friction] + [physics.net_friction] * 3 + [physics.floor_friction]
         self.surface_friction = np.array(friction + [physics.paddle_friction] * n_paddles)
+        restitution = (
+            [physics.table_restitution] + [physics.net_restitution] * 3 + [physics.floor_restitution]
+        )
+        self.surface_restitution = np.array(restitution + [physics.paddle_restitution] * n_paddles)
 
     # ---- state access -------------------------------------------------------------------------
     @property
@@ -334,9 +338,10 @@ class BallWorld:
         dist = row[:, 4]
         prev_qpos = np.where((j > 0)[:, None], rec["qpos"][env, np.maximum(j - 1, 0)], start_qpos[env])
         prev_qvel = np.where((j > 0)[:, None], rec["qvel"][env, np.maximum(j - 1, 0)], start_qvel[env])
-        post_qvel = rec["qvel"][env, j]
+        post_qpos, post_qvel = rec["qpos"][env, j], rec["qvel"][env, j]
         pos_in, vel_in = prev_qpos[:, 0:3], prev_qvel[:, 0:3]
         spin_in = np.einsum("nij,nj->ni", quat_to_mat(prev_qpos[:, 3:7]), prev_qvel[:, 3:6])
+        spin_post = np.einsum("nij,nj->ni", quat_to_mat(post_qpos[:, 3:7]), post_qvel[:, 3:6])
         surface = self.surface_kind[pair]
         surface_vel = np.zeros((len(env), 3))
         for p in range(self.n_paddles):
@@ -349,10 +354,18 @@ class BallWorld:
                 surface_vel[on] = prev_qvel[on, v : v + 3] + np.cross(omega, lever)
         v_rel = vel_in - surface_vel
         approach = np.sum(v_rel * normal, axis=-1)
-        normal_dv = np.sum((post_qvel[:, 0:3] - vel_in) * normal, axis=-1) - dt * (
+        mj_dv = np.sum((post_qvel[:, 0:3] - vel_in) * normal, axis=-1) - dt * (
             normal @ self.model.opt.gravity
         )
-        dv, dspin = friction_impulse(v_rel, spin_in, normal, normal_dv, self.surface_friction[pair])
+        # MuJoCo's contact detects the impact and keeps the ball out of the surface; the impulse itself is
+        # set exactly: speculative contacts on a paddle sliding along its face put the contact point off
+        # the ball's centre line (a torque, and a normal change up to 20 % short), and implicitfast's
+        # drag derivative scales every velocity change by about 1 % at smash speeds (docs/physics.md).
+        normal_dv = -(1.0 + self.surface_restitution[pair]) * np.minimum(approach, 0.0)
+        dv_friction, dspin = friction_impulse(v_rel, spin_in, normal, normal_dv, self.surface_friction[pair])
+        dv = dv_friction + (normal_dv - mj_dv)[:, None] * normal
+        # A normal force on a sphere has no torque: drop the spin MuJoCo's contact gave it.
+        dspin_total = dspin + (spin_in - spin_post)
         # The substeps from the contact on ran without the tangential impulse: add it, and its displacement.
         after = np.arange(k)[None, :] >= j[:, None]  # (c, k)
         steps_since = np.maximum(np.arange(k)[None, :] - j[:, None] + 1, 0) * dt
@@ -360,7 +373,7 @@ class BallWorld:
         sub_qvel[:, :, 0:3] += after[..., None] * dv[:, None, :]
         sub_qpos[:, :, 0:3] += steps_since[..., None] * dv[:, None, :]
         rot_sub = quat_to_mat(sub_qpos[:, :, 3:7])
-        sub_qvel[:, :, 3:6] += after[..., None] * np.einsum("nkji,nj->nki", rot_sub, dspin)
+        sub_qvel[:, :, 3:6] += after[..., None] * np.einsum("nkji,nj->nki", rot_sub, dspin_total)
         self.substep_qpos[env], self.substep_qvel[env] = sub_qpos, sub_qvel
         self.qpos[env, 0:3] = sub_qpos[:, -1, 0:3]
         self.qvel[env, 0:6] = sub_qvel[:, -1, 0:6]

@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from sim_backend import quat
 from sim_backend.dimensions import TABLE
 from sim_backend.flight import BallState
@@ -81,6 +83,15 @@ class PaddleCommand:
 ZERO: Vec = (0.0, 0.0, 0.0)
 
 
+def _cross(a: Vec, b: Vec) -> Vec:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _unit(a: Vec) -> Vec:
+    n = math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
+    return (a[0] / n, a[1] / n, a[2] / n)
+
+
 @dataclass
 class FloatingPaddlePlayer:
     """One floating paddle: its ready pose, its planned strokes and the command at any time."""
@@ -90,6 +101,9 @@ class FloatingPaddlePlayer:
     segments: list[_Segment] = field(default_factory=list)
     plan: ShotPlan | None = None
     forehand: bool = True
+    rng: np.random.Generator | None = None
+    normal_noise_rad: float = 0.0
+    speed_noise: float = 0.0
 
     def __post_init__(self) -> None:
         sign = side_sign(self.player)
@@ -122,10 +136,14 @@ class FloatingPaddlePlayer:
         return cmd
 
     def follow(self, plan: ShotPlan, t_now: float, forehand: bool) -> None:
-        """Replace the trajectory with one that plays `plan`, starting from the paddle's state at t_now."""
+        """Replace the trajectory with one that plays `plan`, starting from the paddle's state at t_now.
+
+        The stroke is executed with the player's imprecision: the face tilted by a random angle
+        (normal_noise_rad, standard deviation) and the racket speed off by speed_noise (fraction).
+        """
         now = self.command(t_now)
-        v_r = plan.impact.racket_vel
-        q_hit = frame_quat(plan.impact.normal, forehand, self.forward)
+        normal, v_r = self._imprecise(plan.impact.normal, plan.impact.racket_vel)
+        q_hit = frame_quat(normal, forehand, self.forward)
         p_hit = plan.paddle_pos
         t_hit = plan.t_hit_s
         t_swing = max(t_hit - SWING_HALF_S, t_now + 1e-3)
@@ -141,6 +159,19 @@ class FloatingPaddlePlayer:
         self.plan = plan
         self.forehand = forehand
         self._cache = None
+
+    def _imprecise(self, normal: Vec, racket_vel: Vec) -> tuple[Vec, Vec]:
+        if self.rng is None or (self.normal_noise_rad == 0 and self.speed_noise == 0):
+            return normal, racket_vel
+        speed = sum(n * v for n, v in zip(normal, racket_vel, strict=True))
+        tilt = self.rng.normal(0.0, self.normal_noise_rad, 2)
+        # Two unit vectors perpendicular to the normal span the tilt.
+        helper = (1.0, 0.0, 0.0) if abs(normal[0]) < 0.9 else (0.0, 1.0, 0.0)
+        a = _unit(_cross(normal, helper))
+        b = _cross(normal, a)
+        n = _unit(tuple(normal[i] + tilt[0] * a[i] + tilt[1] * b[i] for i in range(3)))
+        s = speed * (1.0 + self.rng.normal(0.0, self.speed_noise))
+        return n, (s * n[0], s * n[1], s * n[2])
 
     def plan_and_follow(
         self,

@@ -95,7 +95,7 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
     world = BallWorld(1, n_paddles=2, physics=physics)
     planner = RacketPlanner(physics)
     aero = Aero.from_physics(physics)
-    players: list[PlayerRuntime] = make_players(settings.players, planner)
+    players: list[PlayerRuntime] = make_players(settings.players, planner, rng)
     referee = Referee(physics, MatchScore(settings.first_server, settings.n_games))
     picker = TargetPicker(settings, rng)
     frames = _Frames(*[[] for _ in range(11)])

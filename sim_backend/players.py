@@ -39,11 +39,15 @@ class PlayerRuntime(Protocol):
 class FloatingRuntime:
     """A floating paddle following the planner's strokes."""
 
-    def __init__(self, index: int, spec: PlayerSpec, planner: RacketPlanner) -> None:
+    def __init__(
+        self, index: int, spec: PlayerSpec, planner: RacketPlanner, rng: np.random.Generator
+    ) -> None:
         self.spec = spec
         self.planner = planner
         self.physics = planner.physics
-        self.player = FloatingPaddlePlayer(index, planner)
+        self.player = FloatingPaddlePlayer(
+            index, planner, rng=rng, normal_noise_rad=spec.normal_noise_rad, speed_noise=spec.speed_noise
+        )
 
     def reset(self) -> None:
         self.player.reset()
@@ -90,12 +94,13 @@ class FloatingRuntime:
         return True
 
 
-def make_players(specs, planner: RacketPlanner) -> list[PlayerRuntime]:
-    """Runtimes for the two players of a match."""
+def make_players(specs, planner: RacketPlanner, rng: np.random.Generator) -> list[PlayerRuntime]:
+    """Runtimes for the two players of a match; each draws its imprecision from its own stream of `rng`."""
     out: list[PlayerRuntime] = []
     for i, spec in enumerate(specs):
+        stream = np.random.default_rng(rng.integers(2**63))
         if spec.kind == "floating":
-            out.append(FloatingRuntime(i, spec, planner))
+            out.append(FloatingRuntime(i, spec, planner, stream))
         else:
             from sim_backend.humanoid_player import HumanoidRuntime
 

@@ -26,6 +26,9 @@ class PlayerSpec:
     kind: str = "floating"
     handedness: str = "right"
     height_m: float = 1.75
+    # Stroke imprecision of a floating paddle: face tilt (rad, std) and racket speed error (fraction, std).
+    normal_noise_rad: float = 0.03
+    speed_noise: float = 0.02
 
     def validate(self, where: str) -> None:
         if self.kind not in PLAYER_KINDS:
@@ -36,6 +39,10 @@ class PlayerSpec:
             raise SettingsError(f"{where}.handedness must be 'right' or 'left', got {self.handedness!r}")
         if not (math.isfinite(self.height_m) and 1.4 <= self.height_m <= 2.1):
             raise SettingsError(f"{where}.height_m must be between 1.4 and 2.1 m, got {self.height_m!r}")
+        for name, hi in (("normal_noise_rad", 0.2), ("speed_noise", 0.5)):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and 0.0 <= v <= hi):
+                raise SettingsError(f"{where}.{name} must be between 0 and {hi}, got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -79,7 +86,7 @@ class MatchSettings:
     shots: tuple[Shot, ...] = ()
     first_server: int = 0
     rate_hz: float = 120.0
-    max_rally_s: float = 60.0
+    max_rally_s: float = 120.0
     between_points_s: float = 1.0
     physics: BallPhysics = field(default_factory=BallPhysics)
 
