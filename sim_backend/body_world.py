@@ -72,13 +72,14 @@ class BodyWorld:
     model: mujoco.MjModel
     spec: mujoco.MjSpec
     players: tuple[PlayerIndex, ...]
+    sides: tuple[int, ...] = (0, 1)
 
     def ready_qpos(self) -> np.ndarray:
         """(nq,) qpos with every player in the ready pose on its side, feet flat just above the floor."""
         data = mujoco.MjData(self.model)
         qpos = self.model.qpos0.copy()
-        for i, p in enumerate(self.players):
-            qpos[p.root_qpos] = [stance_x_m(i), 0.0, 1.0, *ready_root_quat(facing_yaw_rad(i))]
+        for side, p in zip(self.sides, self.players, strict=True):
+            qpos[p.root_qpos] = [stance_x_m(side), 0.0, 1.0, *ready_root_quat(facing_yaw_rad(side))]
             qpos[p.joint_qpos] = ready_pose(p.config)
         data.qpos[:] = qpos
         mujoco.mj_kinematics(self.model, data)
@@ -137,10 +138,19 @@ def _index_player(model: mujoco.MjModel, config: PlayerConfig, prefix: str) -> P
     )
 
 
-def build_body_world(players: Sequence[PlayerConfig], timestep_s: float = 1 / 240) -> BodyWorld:
-    """Compile a floor and one humanoid per config (player i on side i), with the keyframe READY_KEY."""
+def build_body_world(
+    players: Sequence[PlayerConfig], timestep_s: float = 1 / 240, sides: Sequence[int] | None = None
+) -> BodyWorld:
+    """Compile a floor and one humanoid per config, with the keyframe READY_KEY.
+
+    Player i stands on side `sides[i]` (default i) and is named with that side's prefix, so a match
+    of a humanoid against a floating paddle keeps the humanoid's names and stance of its side.
+    """
     if not 1 <= len(players) <= MAX_PLAYERS:
         raise ValueError(f"players must hold 1 to {MAX_PLAYERS} configs, got {len(players)}")
+    sides = tuple(range(len(players))) if sides is None else tuple(sides)
+    if len(sides) != len(players) or len(set(sides)) != len(sides) or not set(sides) <= {0, 1}:
+        raise ValueError(f"sides must give each player a different side 0 or 1, got {list(sides)}")
     spec = mujoco.MjSpec()
     spec.modelname = "body_world"
     spec.compiler.degree = False
@@ -157,18 +167,20 @@ def build_body_world(players: Sequence[PlayerConfig], timestep_s: float = 1 / 24
         size=[FLOOR.length_m / 2, FLOOR.width_m / 2, 0.1],
         rgba=[0.35, 0.38, 0.42, 1.0],
     )
-    for i, config in enumerate(players):
-        yaw = facing_yaw_rad(i)
+    for side, config in zip(sides, players, strict=True):
+        yaw = facing_yaw_rad(side)
         add_humanoid(
             spec,
             config,
-            player_prefix(i),
-            pos=(stance_x_m(i), 0.0, 1.0),
+            player_prefix(side),
+            pos=(stance_x_m(side), 0.0, 1.0),
             quat=(math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)),
         )
     model = spec.compile()
-    indices = tuple(_index_player(model, c, player_prefix(i)) for i, c in enumerate(players))
+    indices = tuple(
+        _index_player(model, c, player_prefix(side)) for side, c in zip(sides, players, strict=True)
+    )
     # The keyframe needs the compiled model's forward kinematics; adding it renumbers nothing.
-    draft = BodyWorld(model=model, spec=spec, players=indices)
+    draft = BodyWorld(model=model, spec=spec, players=indices, sides=sides)
     spec.add_key(name=READY_KEY, qpos=draft.ready_qpos(), ctrl=draft.ready_ctrl())
-    return BodyWorld(model=spec.compile(), spec=spec, players=indices)
+    return BodyWorld(model=spec.compile(), spec=spec, players=indices, sides=sides)

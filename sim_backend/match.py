@@ -95,14 +95,13 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
     world = BallWorld(1, n_paddles=2, physics=physics)
     planner = RacketPlanner(physics)
     aero = Aero.from_physics(physics)
-    players: list[PlayerRuntime] = make_players(settings.players, planner, rng)
+    players, bodies = make_players(settings.players, planner, rng)
     referee = Referee(physics, MatchScore(settings.first_server, settings.n_games))
     picker = TargetPicker(settings, rng)
     frames = _Frames(*[[] for _ in range(11)])
     current_shot: dict[int, Shot] = {}
     points_done = 0
     t = 0.0
-    humanoids = any(spec.kind == "humanoid" for spec in settings.players)
     holding = False
 
     def record(t_frame: float, qpos: np.ndarray, qvel: np.ndarray) -> None:
@@ -139,18 +138,30 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
     def step_frame() -> None:
         """Record the current frame and simulate on: one frame, or several while no paddle needs writing."""
         nonlocal t
-        n_frames = 1 if humanoids or holding else min(p.frames_ahead(t) for p in players)
         record(t, world.qpos[0], world.qvel[0])
+        if bodies is not None:
+            # Humanoid hands move the paddles: write them at every body step.
+            body_steps = max(1, round(frame_dt / bodies.dt_s))
+            for _ in range(body_steps):
+                bodies.step()
+                for k, p in enumerate(players):
+                    c = p.paddle(t)
+                    world.set_paddle_one(k, 0, c.pos, c.quat, c.vel, c.angvel)
+                handle(world.advance(substeps // body_steps))
+                t = float(world.time[0])
+            return
+        n_frames = 1 if holding else min(p.frames_ahead(t) for p in players)
         for k, p in enumerate(players):
             c = p.paddle(t)
             world.set_paddle_one(k, 0, c.pos, c.quat, c.vel, c.angvel)
-        for p in players:
-            p.step_body(frame_dt)
         contacts = world.advance(substeps * n_frames)
         for i in range(1, n_frames):
             j = i * substeps - 1
             record(t + i * frame_dt, world.substep_qpos[0, j], world.substep_qvel[0, j])
         t = float(world.time[0])
+        handle(contacts)
+
+    def handle(contacts) -> None:
         for i in range(len(contacts.env)):
             surface = int(contacts.surface[i])
             hitter = surface - 3 if surface >= 3 else None
@@ -192,6 +203,8 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
         server = referee.score.server
         for p in players:
             p.reset()
+        if bodies is not None:
+            bodies.reset()
         current_shot.clear()
         sign = side_sign(server)
         toss_pos = np.array(

@@ -14,6 +14,7 @@ import numpy as np
 from sim_backend.ball_world import BallPhysics
 from sim_backend.flight import BallState
 from sim_backend.floating_player import FloatingPaddlePlayer, PaddleCommand
+from sim_backend.humanoid import PlayerConfig
 from sim_backend.planner import RacketPlanner
 from sim_backend.recording import PlayerInfo
 from sim_backend.settings import PlayerSpec
@@ -24,7 +25,6 @@ class PlayerRuntime(Protocol):
 
     def reset(self) -> None: ...
     def paddle(self, t: float) -> PaddleCommand: ...
-    def step_body(self, dt: float) -> None: ...
     def body_poses(self) -> tuple[np.ndarray, np.ndarray]: ...
     def qpos(self) -> np.ndarray: ...
     def info(self) -> PlayerInfo: ...
@@ -54,9 +54,6 @@ class FloatingRuntime:
 
     def paddle(self, t: float) -> PaddleCommand:
         return self.player.command(t)
-
-    def step_body(self, dt: float) -> None:
-        """No body to step."""
 
     def body_poses(self) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros((0, 3)), np.zeros((0, 4))
@@ -94,15 +91,26 @@ class FloatingRuntime:
         return True
 
 
-def make_players(specs, planner: RacketPlanner, rng: np.random.Generator) -> list[PlayerRuntime]:
-    """Runtimes for the two players of a match; each draws its imprecision from its own stream of `rng`."""
+def make_players(
+    specs, planner: RacketPlanner, rng: np.random.Generator
+) -> tuple[list[PlayerRuntime], object]:
+    """Runtimes for the two players of a match, and the body group of its humanoids (None if none).
+
+    Each floating player draws its imprecision from its own stream of `rng`.
+    """
+    from sim_backend.humanoid_player import BodyGroup, HumanoidRuntime
+
+    humanoid_sides = [i for i, spec in enumerate(specs) if spec.kind == "humanoid"]
+    group = None
+    if humanoid_sides:
+        group = BodyGroup(
+            [PlayerConfig(specs[i].handedness, specs[i].height_m) for i in humanoid_sides], humanoid_sides
+        )
     out: list[PlayerRuntime] = []
     for i, spec in enumerate(specs):
         stream = np.random.default_rng(rng.integers(2**63))
         if spec.kind == "floating":
             out.append(FloatingRuntime(i, spec, planner, stream))
         else:
-            from sim_backend.humanoid_player import HumanoidRuntime
-
-            out.append(HumanoidRuntime(i, spec, planner))
-    return out
+            out.append(HumanoidRuntime(i, spec, planner, group))
+    return out, group

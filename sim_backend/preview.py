@@ -100,6 +100,7 @@ def write_contact_sheet(rec: Recording, path: str | Path, n: int = 6, columns: i
     os.close(fd)
     try:
         Image.fromarray(sheet).save(tmp, format="PNG")
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; a picture is for sharing
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

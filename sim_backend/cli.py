@@ -1,0 +1,189 @@
+"""Command line: `python -m sim_backend simulate | export-usd | info | preview | demo`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from sim_backend.recording import RecordingError, load_recording, save_recording
+from sim_backend.settings import MatchSettings, PlayerSpec, SettingsError, load_shots
+
+
+class ProgressBar:
+    """A one-line progress bar on stderr (silent when stderr is not a terminal, except at the end)."""
+
+    def __init__(self, label: str, enabled: bool = True) -> None:
+        self.label = label
+        self.enabled = enabled
+        self.start = time.monotonic()
+        self.tty = sys.stderr.isatty()
+        self.last = 0.0
+
+    def __call__(self, fraction: float, text: str) -> bool:
+        now = time.monotonic()
+        if self.enabled and self.tty and (now - self.last > 0.1 or fraction >= 1.0):
+            self.last = now
+            width = 30
+            filled = int(width * min(max(fraction, 0.0), 1.0))
+            elapsed = now - self.start
+            eta = elapsed * (1 - fraction) / fraction if fraction > 0 else 0.0
+            bar = "#" * filled + "-" * (width - filled)
+            sys.stderr.write(
+                f"\r{self.label} [{bar}] {fraction * 100:5.1f}% {text}  {elapsed:5.1f}s, ~{eta:4.0f}s left "
+            )
+            sys.stderr.flush()
+        return False
+
+    def done(self, text: str) -> None:
+        if self.enabled:
+            if self.tty:
+                sys.stderr.write("\n")
+            sys.stderr.write(f"{self.label}: {text} in {time.monotonic() - self.start:.1f} s\n")
+
+
+def _players(text: str) -> tuple[PlayerSpec, PlayerSpec]:
+    kinds = [k.strip() for k in text.split(",")]
+    if len(kinds) != 2:
+        raise SettingsError(
+            f"--players needs two kinds separated by a comma (e.g. floating,floating), got {text!r}"
+        )
+    return PlayerSpec(kind=kinds[0]), PlayerSpec(kind=kinds[1])
+
+
+def _settings(args: argparse.Namespace) -> MatchSettings:
+    players = _players(args.players)
+    for i, p in enumerate(players):
+        p.validate(f"--players[{i}]")
+    shots = load_shots(args.shots) if args.shots else ()
+    return MatchSettings(
+        mode=args.mode,
+        points=args.points,
+        n_games=args.games,
+        seed=args.seed,
+        players=players,
+        shots=shots,
+        first_server=args.first_server,
+    )
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from sim_backend.match import simulate
+
+    settings = _settings(args)
+    bar = ProgressBar("simulate", not args.quiet)
+    rec = simulate(settings, progress=bar)
+    path = save_recording(rec, args.out)
+    bar.done(f"{rec.duration_s:.1f} s of play, {len(rec.events_of('point'))} points -> {path}")
+    if args.usd:
+        from sim_backend.usd_export import export_usd
+
+        print(f"USD: {export_usd(rec, args.usd)}")
+    if args.preview:
+        from sim_backend.preview import write_contact_sheet
+
+        print(f"preview: {write_contact_sheet(rec, args.preview)}")
+    return 0
+
+
+def cmd_export_usd(args: argparse.Namespace) -> int:
+    from sim_backend.usd_export import export_usd
+
+    rec = load_recording(args.recording)
+    print(export_usd(rec, args.out))
+    return 0
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    from sim_backend.summary import format_summary, summarize
+
+    summary = summarize(load_recording(args.recording))
+    print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
+    return 0
+
+
+def cmd_preview(args: argparse.Namespace) -> int:
+    from sim_backend.preview import write_contact_sheet
+
+    print(write_contact_sheet(load_recording(args.recording), args.out))
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    """The main job on shipped defaults: a short match, its recording, USD and a preview picture."""
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    ns = argparse.Namespace(
+        mode="match",
+        points=args.points,
+        games=1,
+        seed=args.seed,
+        players="floating,floating",
+        shots=None,
+        first_server=0,
+        out=out / "match.npz",
+        usd=out / "match.usdc",
+        preview=out / "match.png",
+        quiet=args.quiet,
+    )
+    cmd_simulate(ns)
+    return cmd_info(argparse.Namespace(recording=out / "match.npz", json=False))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m sim_backend", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    sim = sub.add_parser("simulate", help="simulate a rally or match and write its recording")
+    sim.add_argument(
+        "--mode", default="match", help="rally (cooperative rallies) or match (scored, competitive)"
+    )
+    sim.add_argument(
+        "--points", type=int, default=5, help="rallies (rally mode) or points (match mode) to play"
+    )
+    sim.add_argument("--games", type=int, default=1, help="best of this many games (match mode)")
+    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--players", default="floating,floating", help="two player kinds: floating or humanoid")
+    sim.add_argument("--shots", help="JSON shot list: skill and target per shot")
+    sim.add_argument("--first-server", type=int, default=0)
+    sim.add_argument("--out", required=True, help="recording to write (.npz)")
+    sim.add_argument("--usd", help="also export the recording to this USD file")
+    sim.add_argument("--preview", help="also write a contact-sheet PNG")
+    sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    sim.set_defaults(func=cmd_simulate)
+
+    usd = sub.add_parser(
+        "export-usd", help="export a recording to USD (time-sampled transforms, z-up, metres)"
+    )
+    usd.add_argument("recording")
+    usd.add_argument("out")
+    usd.set_defaults(func=cmd_export_usd)
+
+    info = sub.add_parser("info", help="points, rally lengths, landing errors and faults of a recording")
+    info.add_argument("recording")
+    info.add_argument("--json", action="store_true")
+    info.set_defaults(func=cmd_info)
+
+    prev = sub.add_parser("preview", help="render a contact sheet PNG of a recording")
+    prev.add_argument("recording")
+    prev.add_argument("out")
+    prev.set_defaults(func=cmd_preview)
+
+    demo = sub.add_parser("demo", help="simulate a short match into DIR: recording, USD and preview")
+    demo.add_argument("--out", default="out")
+    demo.add_argument("--points", type=int, default=4)
+    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--quiet", action="store_true")
+    demo.set_defaults(func=cmd_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (SettingsError, RecordingError, ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2

@@ -1,0 +1,83 @@
+"""N copies of a body world stepped in MuJoCo's threaded batch, with the players' paddle states read out."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import mujoco.batch
+import numpy as np
+
+from sim_backend.body_world import READY_KEY, BodyWorld
+
+
+def mat_to_quat(mat: np.ndarray) -> np.ndarray:
+    """Unit quaternions (..., 4), w >= 0, of rotation matrices (..., 9) or (..., 3, 3)."""
+    m = np.asarray(mat, dtype=float).reshape(*np.shape(mat)[: -1 if np.shape(mat)[-1] == 9 else -2], 3, 3)
+    w = np.sqrt(np.maximum(0.0, 1.0 + m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2])) / 2
+    x = np.sqrt(np.maximum(0.0, 1.0 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2])) / 2
+    y = np.sqrt(np.maximum(0.0, 1.0 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2])) / 2
+    z = np.sqrt(np.maximum(0.0, 1.0 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2])) / 2
+    x = np.copysign(x, m[..., 2, 1] - m[..., 1, 2])
+    y = np.copysign(y, m[..., 0, 2] - m[..., 2, 0])
+    z = np.copysign(z, m[..., 1, 0] - m[..., 0, 1])
+    q = np.stack([w, x, y, z], axis=-1)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+@dataclass
+class PaddleStates:
+    """World pose and velocity of each player's paddle frame: (n, players, ...)."""
+
+    pos: np.ndarray
+    quat: np.ndarray
+    vel: np.ndarray
+    angvel: np.ndarray
+
+
+class BodyBatch:
+    """The body world for N envs: set PD targets, step, read bodies and paddles."""
+
+    def __init__(self, world: BodyWorld, n_envs: int, nthread: int = 1) -> None:
+        self.world = world
+        self.model = world.model
+        self.n_envs = n_envs
+        self.batch = mujoco.batch.Batch(self.model, n_envs, nthread=nthread)
+        self.qpos = self.batch.bind("qpos")
+        self.qvel = self.batch.bind("qvel")
+        self.ctrl = self.batch.bind("ctrl")
+        # Output fields are copied out after each call only once bound.
+        self.site_xpos = self.batch.bind("site_xpos")
+        self.site_xmat = self.batch.bind("site_xmat")
+        self.cvel = self.batch.bind("cvel")
+        self.subtree_com = self.batch.bind("subtree_com")
+        self.xpos = self.batch.bind("xpos")
+        self.xquat = self.batch.bind("xquat")
+        self.key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, READY_KEY)
+        self.site_ids = np.array([p.paddle_site_id for p in world.players])
+        self.site_body = self.model.site_bodyid[self.site_ids]
+        self.root_body = self.model.body_rootid[self.site_body]
+        self.dt_s = float(self.model.opt.timestep)
+
+    def reset_ready(self, ids: np.ndarray) -> None:
+        """Every player in `ids` back in the ready pose, standing still, holding it."""
+        self.batch.reset(ids, keyframe=self.key, stage=mujoco.mjtStage.mjSTAGE_VEL)
+
+    def step(self, n_substeps: int = 1) -> None:
+        """Advance every env; afterwards positions and velocities of bodies and sites are current."""
+        self.batch.step(nstep=n_substeps, stage=mujoco.mjtStage.mjSTAGE_VEL)
+
+    def paddles(self) -> PaddleStates:
+        """Paddle frames of every player, with the linear and angular velocity of the hand holding it."""
+        site_pos = self.site_xpos[:, self.site_ids]
+        rot = self.site_xmat[:, self.site_ids].reshape(self.n_envs, len(self.site_ids), 3, 3)
+        cvel = self.cvel[:, self.site_body]  # (n, P, 6): angular then linear, at the tree's com
+        com = self.subtree_com[:, self.root_body]
+        omega = cvel[..., 0:3]
+        vel = cvel[..., 3:6] + np.cross(omega, site_pos - com)
+        return PaddleStates(site_pos.copy(), mat_to_quat(rot), vel, omega.copy())
+
+    def body_poses(self, player: int) -> tuple[np.ndarray, np.ndarray]:
+        """World positions and (w, x, y, z) orientations of one player's 15 bodies: (n, 15, 3), (n, 15, 4)."""
+        ids = self.world.players[player].body_ids
+        return self.xpos[:, ids].copy(), self.xquat[:, ids].copy()
