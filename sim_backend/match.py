@@ -143,12 +143,13 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
             # Humanoid hands move the paddles: write them at every body step.
             body_steps = max(1, round(frame_dt / bodies.dt_s))
             for _ in range(body_steps):
-                bodies.step()
                 for k, p in enumerate(players):
                     c = p.paddle(t)
                     world.set_paddle_one(k, 0, c.pos, c.quat, c.vel, c.angvel)
-                handle(world.advance(substeps // body_steps))
+                contacts = world.advance(substeps // body_steps)
+                bodies.step()
                 t = float(world.time[0])
+                handle(contacts)
             return
         n_frames = 1 if holding else min(p.frames_ahead(t) for p in players)
         for k, p in enumerate(players):
