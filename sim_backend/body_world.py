@@ -31,6 +31,14 @@ STANCE_BEHIND_END_LINE_M = 0.45
 FOOT_CLEARANCE_M = 0.001
 MAX_PLAYERS = 2
 READY_KEY = "ready"
+# Per player, in sensordata: paddle position (3), quaternion (4), linear and angular velocity (3 + 3), world frame.
+PADDLE_SENSORS = (
+    mujoco.mjtSensor.mjSENS_FRAMEPOS,
+    mujoco.mjtSensor.mjSENS_FRAMEQUAT,
+    mujoco.mjtSensor.mjSENS_FRAMELINVEL,
+    mujoco.mjtSensor.mjSENS_FRAMEANGVEL,
+)
+PADDLE_SENSOR_WIDTH = 13
 
 
 def player_prefix(index: int) -> str:
@@ -176,6 +184,15 @@ def build_body_world(
             pos=(stance_x_m(side), 0.0, 1.0),
             quat=(math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)),
         )
+    for side in sides:
+        site = f"{player_prefix(side)}paddle"
+        for kind in PADDLE_SENSORS:
+            spec.add_sensor(
+                name=f"{player_prefix(side)}paddle_{kind.name.removeprefix('mjSENS_FRAME').lower()}",
+                type=kind,
+                objtype=mujoco.mjtObj.mjOBJ_SITE,
+                objname=site,
+            )
     model = spec.compile()
     indices = tuple(
         _index_player(model, c, player_prefix(side)) for side, c in zip(sides, players, strict=True)

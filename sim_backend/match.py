@@ -96,7 +96,10 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
     planner = RacketPlanner(physics)
     aero = Aero.from_physics(physics)
     players, bodies = make_players(settings.players, planner, rng)
-    referee = Referee(physics, MatchScore(settings.first_server, settings.n_games))
+    # Rally mode plays `points` rallies whatever the score: a best-of that nobody can win in that many points
+    # (with n_games the match ended at 11 points and cut a 200-rally run to at most ~21 rallies).
+    n_games = settings.n_games if settings.mode == "match" else 2 * settings.points + 1
+    referee = Referee(physics, MatchScore(settings.first_server, n_games))
     picker = TargetPicker(settings, rng)
     frames = _Frames(*[[] for _ in range(11)])
     current_shot: dict[int, Shot] = {}

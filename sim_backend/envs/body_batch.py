@@ -8,7 +8,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from sim_backend.body_world import READY_KEY, BodyWorld
+from sim_backend.body_world import PADDLE_SENSOR_WIDTH, READY_KEY, BodyWorld
 
 
 def mat_to_quat(mat: np.ndarray) -> np.ndarray:
@@ -42,21 +42,16 @@ class BodyBatch:
         self.world = world
         self.model = world.model
         self.n_envs = n_envs
-        self.batch = mujoco.batch.Batch(self.model, n_envs, nthread=nthread)
+        # Persistent: the next step continues from the stages the last one computed (no repeated work).
+        self.batch = mujoco.batch.Batch(self.model, n_envs, nthread=nthread, persistent=True)
         self.qpos = self.batch.bind("qpos")
         self.qvel = self.batch.bind("qvel")
         self.ctrl = self.batch.bind("ctrl")
-        # Output fields are copied out after each call only once bound.
-        self.site_xpos = self.batch.bind("site_xpos")
-        self.site_xmat = self.batch.bind("site_xmat")
-        self.cvel = self.batch.bind("cvel")
-        self.subtree_com = self.batch.bind("subtree_com")
-        self.xpos = self.batch.bind("xpos")
-        self.xquat = self.batch.bind("xquat")
+        # Output fields are copied out after every call once bound: only the paddles' sensors are.
+        self.sensordata = self.batch.bind("sensordata")
+        if self.sensordata.shape[1] != PADDLE_SENSOR_WIDTH * len(world.players):
+            raise ValueError("the body world must carry the paddle sensors of body_world.PADDLE_SENSORS")
         self.key = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_KEY, READY_KEY)
-        self.site_ids = np.array([p.paddle_site_id for p in world.players])
-        self.site_body = self.model.site_bodyid[self.site_ids]
-        self.root_body = self.model.body_rootid[self.site_body]
         self.dt_s = float(self.model.opt.timestep)
 
     def reset_ready(self, ids: np.ndarray) -> None:
@@ -68,16 +63,16 @@ class BodyBatch:
         self.batch.step(nstep=n_substeps, stage=mujoco.mjtStage.mjSTAGE_VEL)
 
     def paddles(self) -> PaddleStates:
-        """Paddle frames of every player, with the linear and angular velocity of the hand holding it."""
-        site_pos = self.site_xpos[:, self.site_ids]
-        rot = self.site_xmat[:, self.site_ids].reshape(self.n_envs, len(self.site_ids), 3, 3)
-        cvel = self.cvel[:, self.site_body]  # (n, P, 6): angular then linear, at the tree's com
-        com = self.subtree_com[:, self.root_body]
-        omega = cvel[..., 0:3]
-        vel = cvel[..., 3:6] + np.cross(omega, site_pos - com)
-        return PaddleStates(site_pos.copy(), mat_to_quat(rot), vel, omega.copy())
+        """Paddle frames of every player, with their linear and angular velocity (world frame)."""
+        d = self.sensordata.reshape(self.n_envs, -1, PADDLE_SENSOR_WIDTH)
+        return PaddleStates(d[..., 0:3].copy(), d[..., 3:7].copy(), d[..., 7:10].copy(), d[..., 10:13].copy())
 
     def body_poses(self, player: int) -> tuple[np.ndarray, np.ndarray]:
         """World positions and (w, x, y, z) orientations of one player's 15 bodies: (n, 15, 3), (n, 15, 4)."""
         ids = self.world.players[player].body_ids
-        return self.xpos[:, ids].copy(), self.xquat[:, ids].copy()
+        pos = np.empty((self.n_envs, len(ids), 3))
+        quat = np.empty((self.n_envs, len(ids), 4))
+        for i in range(self.n_envs):
+            data = self.batch.get_data(i)
+            pos[i], quat[i] = data.xpos[ids], data.xquat[ids]
+        return pos, quat
