@@ -16,47 +16,74 @@ import numpy as np
 
 from sim_backend.arena import add_arena
 from sim_backend.dimensions import BALL
+from sim_backend.humanoid import ROOT_JOINT, PlayerConfig, add_humanoid
 from sim_backend.paddle import add_paddle
 from sim_backend.recording import Recording
 
 TRAIL_S = 0.5
 
 
-def _scene_model(rec: Recording) -> tuple[mujoco.MjModel, list[int]]:
-    """Arena, a mocap ball, a mocap paddle per player, and a free camera looking down the side line."""
+def _scene_model(rec: Recording) -> tuple[mujoco.MjModel, list[slice | None]]:
+    """Arena, a mocap ball, each player (a humanoid posed from qpos, or a mocap paddle), and cameras.
+
+    Returns the model and, per player, the qpos slice its recorded qpos goes to (None: floating).
+    """
     spec = mujoco.MjSpec()
     spec.visual.global_.offwidth = 1920
     spec.visual.global_.offheight = 1080
-    spec.visual.quality.shadowsize = 2048
+    spec.visual.quality.shadowsize = 4096
+    spec.add_texture(
+        name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+        rgb1=[0.32, 0.36, 0.42], rgb2=[0.05, 0.06, 0.08], width=512, height=512,
+    )  # fmt: skip
     add_arena(spec, collide=False)
-    spec.worldbody.add_light(pos=[0, 0, 4.0], dir=[0, 0, -1], diffuse=[0.9, 0.9, 0.9], castshadow=True)
-    spec.worldbody.add_light(pos=[0, -4, 3.0], dir=[0, 0.8, -0.6], diffuse=[0.4, 0.4, 0.4])
+    spec.worldbody.add_light(pos=[0, 0, 4.0], dir=[0, 0, -1], diffuse=[0.8, 0.8, 0.8], castshadow=True)
+    spec.worldbody.add_light(
+        pos=[0, -4, 3.0], dir=[0, 0.8, -0.6], diffuse=[0.45, 0.45, 0.45], castshadow=False
+    )
     ball = spec.worldbody.add_body(name="ball", mocap=True)
-    ball.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[BALL.radius_m * 1.5, 0, 0], rgba=[1, 0.55, 0.1, 1])
-    mocaps = []
-    for k in range(rec.n_players):
-        body = spec.worldbody.add_body(name=f"paddle{k}", mocap=True)
-        add_paddle(body, f"p{k}_", collide=False)
-        mocaps.append(k)
-    spec.worldbody.add_camera(name="broadcast", pos=[0.0, -4.2, 2.4], xyaxes=[1, 0, 0, 0, 0.5, 0.87])
-    return spec.compile(), mocaps
+    ball.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[BALL.radius_m * 1.4, 0, 0], rgba=[1, 0.55, 0.1, 1])
+    kinds = [p["kind"] for p in rec.meta.get("players", [])] or ["floating"] * rec.n_players
+    for k, kind in enumerate(kinds):
+        if kind == "humanoid":
+            info = rec.meta["players"][k]
+            add_humanoid(spec, PlayerConfig(info["handedness"], info["height_m"]), f"p{k}_")
+        else:
+            body = spec.worldbody.add_body(name=f"paddle{k}", mocap=True)
+            add_paddle(body, f"p{k}_", collide=False)
+    spec.worldbody.add_camera(name="broadcast", pos=[0.0, -3.3, 1.85], xyaxes=[1, 0, 0, 0, 0.4, 0.92])
+    model = spec.compile()
+    slices: list[slice | None] = []
+    for k, kind in enumerate(kinds):
+        if kind == "humanoid":
+            adr = model.jnt_qposadr[model.joint(f"p{k}_{ROOT_JOINT}").id]
+            slices.append(slice(adr, adr + rec.qpos[k].shape[1]))
+        else:
+            slices.append(None)
+    return model, slices
 
 
 def render_frames(
     rec: Recording, frame_indices: list[int], width: int = 480, height: int = 270
 ) -> list[np.ndarray]:
     """RGB images (height, width, 3) of the given recording frames from the broadcast camera."""
-    model, _ = _scene_model(rec)
+    model, slices = _scene_model(rec)
     data = mujoco.MjData(model)
     images = []
     trail_frames = int(TRAIL_S * rec.rate_hz)
     with mujoco.Renderer(model, height, width) as renderer:
         for f in frame_indices:
             data.mocap_pos[0] = rec.ball_pos[f]
-            for k in range(rec.n_players):
-                data.mocap_pos[1 + k] = rec.paddle_pos[k, f]
-                data.mocap_quat[1 + k] = rec.paddle_quat[k, f]
-            mujoco.mj_forward(model, data)
+            mocap = 1
+            for k, qslice in enumerate(slices):
+                if qslice is None:
+                    data.mocap_pos[mocap] = rec.paddle_pos[k, f]
+                    data.mocap_quat[mocap] = rec.paddle_quat[k, f]
+                    mocap += 1
+                else:
+                    data.qpos[qslice] = rec.qpos[k][f]
+            mujoco.mj_kinematics(model, data)
+            mujoco.mj_camlight(model, data)
             renderer.update_scene(data, camera="broadcast")
             scene = renderer.scene
             for g in range(max(0, f - trail_frames), f, 3):
