@@ -107,6 +107,8 @@ class BallLauncher:
             if math.hypot(ex, ey) < 0.005:
                 break
             aim = (aim[0] + ex, aim[1] + ey, aim[2])
-        if clearance < 0.04 or math.hypot(ex, ey) > 0.02:
+        # Accept at most 1 cm of modelled miss: the simulator adds up to ~6 mm (RK2 model vs substeps), and
+        # the 2 cm accepted before let ~2 % of launches land over 2 cm from the drawn point.
+        if clearance < 0.04 or math.hypot(ex, ey) > 0.01:
             return None
         return Launch(start, vel, spin, (target[0], target[1]))

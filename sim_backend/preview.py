@@ -7,14 +7,13 @@ players, their bodies posed from the recorded joint angles.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from sim_backend.arena import add_arena
+from sim_backend.atomic import atomic_write
 from sim_backend.dimensions import BALL
 from sim_backend.humanoid import ROOT_JOINT, PlayerConfig, add_humanoid
 from sim_backend.paddle import add_paddle
@@ -123,13 +122,6 @@ def write_contact_sheet(rec: Recording, path: str | Path, n: int = 6, columns: i
         sheet[r * h : (r + 1) * h, c * w : (c + 1) * w] = img
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".png")
-    os.close(fd)
-    try:
+    with atomic_write(path, suffix=".png") as tmp:
         Image.fromarray(sheet).save(tmp, format="PNG")
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a picture is for sharing
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
     return path

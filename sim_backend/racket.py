@@ -72,9 +72,13 @@ def mirror_inverse(vel_in: Vec, vel_out: Vec, restitution: float) -> tuple[Vec, 
 
 
 def solve(
-    vel_in: Vec, spin_in: Vec, vel_out: Vec, restitution: float, friction: float, iterations: int = 8
+    vel_in: Vec, spin_in: Vec, vel_out: Vec, restitution: float, friction: float, iterations: int = 30
 ) -> Impact:
-    """Racket normal and velocity (along the normal) whose impact gives `vel_out` despite friction."""
+    """Racket normal and velocity (along the normal) whose impact gives `vel_out` despite friction.
+
+    A rolling impact keeps only ~3/5 of a tangential aim correction, so the error shrinks by ~0.4 per
+    iteration there: 8 iterations left up to 8 mm/s with heavy spin; 30 reach the 1e-4 m/s tolerance.
+    """
     aim = vel_out
     best: Impact | None = None
     for _ in range(iterations):

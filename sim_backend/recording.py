@@ -10,7 +10,6 @@ import dataclasses
 import json
 import math
 import os
-import tempfile
 import zipfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -21,6 +20,7 @@ from typing import Any
 import numpy as np
 
 import sim_backend
+from sim_backend.atomic import atomic_write
 from sim_backend.dimensions import BALL, FLOOR, NET, PADDLE, TABLE
 
 FORMAT_VERSION = 1
@@ -378,28 +378,9 @@ def save_recording(rec: Recording, path: str | os.PathLike[str]) -> Path:
     arrays["events"] = np.array(_to_json(rec.events))
     arrays["meta"] = np.array(_to_json(rec.meta))
 
-    # Write a temp file beside the target and rename it over the target, so readers (and a crash) only
-    # ever see the old file or the complete new one.
-    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            # Given a file object np.savez writes exactly there instead of appending ".npz" to a name.
-            np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        # mkstemp creates the file 0600; a recording is an ordinary output file.
-        os.chmod(tmp_name, 0o644)
-        os.replace(tmp_name, path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
-    if os.name == "posix":
-        # Persist the rename itself.
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
+    with atomic_write(path) as tmp, open(tmp, "wb") as f:
+        # Given a file object np.savez writes exactly there instead of appending ".npz" to a name.
+        np.savez(f, **arrays)
     return path
 
 

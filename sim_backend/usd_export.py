@@ -6,10 +6,10 @@ Time code k is frame k, at rec.time[0] + k / rate_hz; timeCodesPerSecond = frame
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from sim_backend.atomic import atomic_write
 from sim_backend.recording import Recording
 
 if TYPE_CHECKING:
@@ -179,17 +179,7 @@ def export_usd(rec: Recording, path: str | os.PathLike[str], *, body_radius_m: f
     stage = _build_stage(rec, body_radius_m)
 
     # USD picks the file format from the extension, so the temp file keeps the target's suffix.
-    fd, tmp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        if not stage.GetRootLayer().Export(tmp_name):
+    with atomic_write(path, suffix=path.suffix) as tmp:
+        if not stage.GetRootLayer().Export(str(tmp)):
             raise OSError(f"{path}: USD export failed")
-        with open(tmp_name, "rb") as f:
-            os.fsync(f.fileno())
-        # mkstemp creates the file 0600; the export is an ordinary output file.
-        os.chmod(tmp_name, 0o644)
-        os.replace(tmp_name, path)
-    except BaseException:
-        Path(tmp_name).unlink(missing_ok=True)
-        raise
     return path
