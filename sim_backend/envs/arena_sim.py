@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from sim_backend.ball_world import BallContacts, BallPhysics, BallWorld
@@ -71,6 +72,9 @@ class ArenaSim:
         self.n_envs = n_envs
         self.sides = tuple(sides)
         self.ball = BallWorld(n_envs, n_paddles=len(self.sides), physics=physics, nthread=nthread)
+        # MuJoCo's auto-reset would answer a NaN ball by silently putting that env back at qpos0 (ball
+        # over the net, time 0): keep the NaN so the envs' divergence checks see it and void the point.
+        self.ball.batch.expand("opt.disableflags")[:] |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
         self.humanoid_sides = [i for i, s in enumerate(self.sides) if s.kind == "humanoid"]
         self.floating_sides = [i for i, s in enumerate(self.sides) if s.kind == "floating"]
         self.bodies = None
@@ -100,6 +104,11 @@ class ArenaSim:
         """Floating paddle state (n, 13): position, quaternion, velocity, angular velocity."""
         ids = slice(None) if ids is None else ids
         q = command[:, 3:7]
+        norm = np.linalg.norm(q, axis=-1)
+        if not np.all(norm > 1e-9):
+            raise ValueError(
+                f"floating paddle quaternion must be non-zero, got {q[np.argmin(norm)].tolist()}"
+            )
         self.float_pos[ids, side] = command[:, 0:3]
         self.float_quat[ids, side] = q / np.linalg.norm(q, axis=-1, keepdims=True)
         self.float_vel[ids, side] = command[:, 7:10]

@@ -34,9 +34,17 @@ class VecEnv(ABC):
     def _ids(self, ids: np.ndarray | None) -> np.ndarray:
         if ids is None:
             return np.arange(self.n_envs)
-        ids = np.asarray(ids, dtype=np.int64).ravel()
+        raw = np.asarray(ids)
+        if raw.size and not np.issubdtype(raw.dtype, np.integer):
+            # A boolean mask (e.g. `done`) or floats would silently become indices 0/1 or truncate.
+            raise ValueError(
+                f"env ids must be integer indices, got dtype {raw.dtype} (use np.nonzero(mask)[0])"
+            )
+        ids = raw.astype(np.int64).ravel()
         if ids.size and (ids.min() < 0 or ids.max() >= self.n_envs):
             raise ValueError(f"env ids must be in [0, {self.n_envs}), got {ids.tolist()}")
+        if len(np.unique(ids)) != len(ids):
+            raise ValueError(f"env ids must be unique, got {ids.tolist()}")
         return ids
 
     def _check_actions(self, actions: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:

@@ -56,7 +56,8 @@ class BodyBatch:
 
     def reset_ready(self, ids: np.ndarray) -> None:
         """Every player in `ids` back in the ready pose, standing still, holding it."""
-        self.batch.reset(ids, keyframe=self.key, stage=mujoco.mjtStage.mjSTAGE_VEL)
+        # MuJoCo's batch takes sorted ids only; callers may give them in any order.
+        self.batch.reset(np.sort(ids), keyframe=self.key, stage=mujoco.mjtStage.mjSTAGE_VEL)
 
     def step(self, n_substeps: int = 1) -> None:
         """Advance every env; afterwards positions and velocities of bodies and sites are current."""

@@ -64,15 +64,16 @@ class DrillEnv(VecEnv):
     # ---- episode bookkeeping ------------------------------------------------------------------------
     def reset(self, ids: np.ndarray | None = None) -> np.ndarray:
         ids = self._ids(ids)
-        self._reset(ids)
+        self._reset(ids, ids)
         return self._observe()[ids]
 
-    def _reset(self, ids: np.ndarray) -> None:
+    def _reset(self, ids: np.ndarray, pose_ids: np.ndarray) -> None:
+        """New balls in `ids`; humanoids in `pose_ids` (a subset) also back in the ready pose."""
         if len(ids) == 0:
             return
         cfg = self.config
-        if self.humanoid:
-            self.sim.bodies.reset_ready(ids)
+        if self.humanoid and len(pose_ids):
+            self.sim.bodies.reset_ready(pose_ids)
         else:
             ready = np.array([-(TABLE.half_length_m + 0.35), 0.0, TABLE.surface_z_m + 0.22])
             cmd = np.zeros((len(ids), 13))
@@ -118,14 +119,17 @@ class DrillEnv(VecEnv):
                     outcome[env] = MISSED
         self.elapsed_s += self.sim.control_dt_s
         outcome[(outcome == RUNNING) & (self.elapsed_s > cfg.max_ball_s)] = TIMEOUT
+        fallen = np.zeros(self.n_envs, bool)
         if self.humanoid:
             pelvis_z = self.sim.bodies.qpos[:, self.sim.bodies.world.players[0].root_qpos.start + 2]
-            outcome[(outcome == RUNNING) & (pelvis_z < cfg.fall_height_m)] = FELL
+            fallen = pelvis_z < cfg.fall_height_m
+            outcome[(outcome == RUNNING) & fallen] = FELL
         bad = ~np.all(np.isfinite(self.sim.ball.qvel), axis=1)
         outcome[(outcome == RUNNING) & bad] = TIMEOUT
         done = outcome != RUNNING
         info = {"outcome": outcome, "hit": self.hit.copy(), "landing_error_m": landing_error}
-        self._reset(np.nonzero(done)[0])
+        # A new ball for every finished env; the ready pose only for a humanoid that fell (module docstring).
+        self._reset(np.nonzero(done)[0], np.nonzero(done & fallen)[0])
         return StepResult(self._observe().astype(np.float32), reward, done, info)
 
     def _observe(self) -> np.ndarray:
