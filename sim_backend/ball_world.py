@@ -96,6 +96,9 @@ def build_ball_spec(n_paddles: int = 2, physics: BallPhysics = BallPhysics()) ->
     opt.iterations = 30
     if physics.speculative:
         opt.enableflags |= int(mujoco.mjtEnableBit.mjENBL_SPECULATIVE)
+    # Without this MuJoCo answers a NaN ball by silently resetting that world to qpos0 (ball over the
+    # net, time 0); the divergence checks must see the NaN to void the point.
+    opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
     arena = add_arena(spec, collide=False)
 
     ball = spec.worldbody.add_body(name="ball", pos=[0, 0, 1.0])
@@ -367,19 +370,28 @@ class BallWorld:
         dv = dv_friction + (normal_dv - mj_dv)[:, None] * normal
         # A normal force on a sphere has no torque: drop the spin MuJoCo's contact gave it.
         dspin_total = dspin + (spin_in - spin_post)
+        vel_out = post_qvel[:, 0:3] + dv
+        # Time of impact within the substep: a speculative contact's gap over the closing speed. A contact
+        # found only once the ball already overlapped the surface (dist < 0: slow approaches, under about
+        # a radius per substep, get no speculative contact) began that much earlier, in the previous
+        # substep: date it back, and move the ball out as if it had bounced then (it left up to
+        # (1 + e) x one substep of approach too deep, 10 mm for an 8 m/s drop).
+        closing = np.maximum(-approach, 1e-9)
+        frac = np.clip(dist / closing, -dt, dt)
+        late_shift = (vel_out - vel_in) * np.maximum(-frac, 0.0)[:, None]
         # The substeps from the contact on ran without the tangential impulse: add it, and its displacement.
         after = np.arange(k)[None, :] >= j[:, None]  # (c, k)
         steps_since = np.maximum(np.arange(k)[None, :] - j[:, None] + 1, 0) * dt
         sub_qpos, sub_qvel = self.substep_qpos[env], self.substep_qvel[env]
         sub_qvel[:, :, 0:3] += after[..., None] * dv[:, None, :]
-        sub_qpos[:, :, 0:3] += steps_since[..., None] * dv[:, None, :]
+        sub_qpos[:, :, 0:3] += (
+            steps_since[..., None] * dv[:, None, :] + after[..., None] * late_shift[:, None, :]
+        )
         rot_sub = quat_to_mat(sub_qpos[:, :, 3:7])
         sub_qvel[:, :, 3:6] += after[..., None] * np.einsum("nkji,nj->nki", rot_sub, dspin_total)
         self.substep_qpos[env], self.substep_qvel[env] = sub_qpos, sub_qvel
         self.qpos[env, 0:3] = sub_qpos[:, -1, 0:3]
         self.qvel[env, 0:6] = sub_qvel[:, -1, 0:6]
-        closing = np.maximum(-approach, 1e-9)
-        frac = np.clip(dist / closing, 0.0, dt)
         t_contact = t0[env] + j * dt + frac
         return BallContacts(
             env=env,
@@ -388,7 +400,7 @@ class BallWorld:
             pos=pos_in + vel_in * frac[:, None],
             normal=normal,
             vel_in=vel_in,
-            vel_out=post_qvel[:, 0:3] + dv,
+            vel_out=vel_out,
             spin_in=spin_in,
             spin_out=spin_in + dspin,
         )

@@ -169,6 +169,9 @@ def build_body_world(
     opt.iterations = 20
     opt.ls_iterations = 10
     opt.noslip_iterations = 0
+    # A diverged body must stay visibly diverged (NaN) for the env to void the point and reset it,
+    # not be put back at qpos0 silently by MuJoCo.
+    opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
     spec.worldbody.add_geom(
         name="floor",
         type=mujoco.mjtGeom.mjGEOM_PLANE,

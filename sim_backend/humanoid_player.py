@@ -32,9 +32,12 @@ class BodyGroup:
         mujoco.mj_forward(self.model, self.data)
         self.dt_s = float(self.model.opt.timestep)
         self.index_of_side = {side: i for i, side in enumerate(sides)}
+        self.diverged = False
 
     def step(self) -> None:
         mujoco.mj_step(self.model, self.data)
+        if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
+            self.diverged = True
         mujoco.mj_fwdPosition(self.model, self.data)  # site poses of the new state, for the paddles
         mujoco.mj_fwdVelocity(self.model, self.data)
 
@@ -62,6 +65,7 @@ class BodyGroup:
         """Everyone back to the ready pose (between points)."""
         mujoco.mj_resetDataKeyframe(self.model, self.data, self.model.key(READY_KEY).id)
         mujoco.mj_forward(self.model, self.data)
+        self.diverged = False
 
 
 class HumanoidRuntime:

@@ -78,7 +78,8 @@ class BallLauncher:
 
     def sample(self, rng: np.random.Generator) -> Launch:
         """A launch whose modelled flight clears the net by 4 cm and lands on the drawn point."""
-        for _ in range(50):
+        # Only ~13 % of HARD_LAUNCH draws pass (40 % of the default's): 50 tries failed once in ~1000 samples.
+        for _ in range(200):
             launch = self._draw(rng)
             if launch is not None:
                 return launch

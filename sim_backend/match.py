@@ -56,17 +56,20 @@ class TargetPicker:
     """Chooses each shot's skill and landing target: from the shot list first, then at random."""
 
     def __init__(self, settings: MatchSettings, rng: np.random.Generator) -> None:
-        self.queue = list(settings.shots)
+        self.queue = list(enumerate(settings.shots))  # (place in the list, shot) not yet played
+        # Listed shots handed to a player whose stroke has not happened yet, by player.
+        self.unplayed: dict[int, tuple[int, Shot]] = {}
         self.cooperative = settings.mode == "rally"
         self.rng = rng
 
     def next(self, player: int) -> Shot:
-        for i, shot in enumerate(self.queue):
+        for i, (place, shot) in enumerate(self.queue):
             if shot.player in (None, player):
                 target = shot.target_xy
                 if shot.player is None and (target[0] < 0) == (player == 0):
                     target = (-target[0], -target[1])  # "whoever's turn": mirror onto the opponent's half
                 del self.queue[i]
+                self.unplayed[player] = (place, shot)
                 return Shot(shot.skill, target, player)
         sign = -side_sign(player)  # the opponent's half
         if self.cooperative:
@@ -77,6 +80,15 @@ class TargetPicker:
             y = self.rng.uniform(-(TABLE.half_width_m - 0.18), TABLE.half_width_m - 0.18)
             skill = str(self.rng.choice(SKILLS))
         return Shot(skill, (sign * x, y), player)
+
+    def played(self, player: int) -> None:
+        """`player` struck the ball: the listed shot handed to them (if any) is used up."""
+        self.unplayed.pop(player, None)
+
+    def restore(self) -> None:
+        """A new point: listed shots handed out but never struck (the ball did not come back) go back in line."""
+        self.queue = sorted([*self.unplayed.values(), *self.queue], key=lambda item: item[0])
+        self.unplayed.clear()
 
 
 def _serve_target(rng: np.random.Generator, server: int) -> tuple[float, float]:
@@ -170,6 +182,8 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
             surface = int(contacts.surface[i])
             hitter = surface - 3 if surface >= 3 else None
             shot = current_shot.pop(hitter, None) if hitter is not None else None
+            if hitter is not None:
+                picker.played(hitter)
             outcome = referee.contact(
                 surface,
                 float(contacts.t_s[i]),
@@ -194,6 +208,9 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
                 side = 0 if contacts.pos[i][0] < 0 else 1
                 if players[side].can_replan(after.t_s) and side in current_shot:
                     plan_for(side, after, bounced=True)
+        if referee.in_play and bodies is not None and bodies.diverged:
+            referee.void("diverged: a humanoid's state is not finite", t)
+            bodies.reset()
         if referee.in_play:
             pos, vel = world.ball_pos, world.ball_vel
             if diverged(pos, vel)[0]:
@@ -210,6 +227,7 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
         if bodies is not None:
             bodies.reset()
         current_shot.clear()
+        picker.restore()
         sign = side_sign(server)
         toss_pos = np.array(
             [sign * (TABLE.half_length_m + 0.12), rng.uniform(-0.35, 0.35), TABLE.surface_z_m + 0.14]

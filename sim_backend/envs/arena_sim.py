@@ -11,7 +11,6 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
 from sim_backend.ball_world import BallContacts, BallPhysics, BallWorld
@@ -72,9 +71,6 @@ class ArenaSim:
         self.n_envs = n_envs
         self.sides = tuple(sides)
         self.ball = BallWorld(n_envs, n_paddles=len(self.sides), physics=physics, nthread=nthread)
-        # MuJoCo's auto-reset would answer a NaN ball by silently putting that env back at qpos0 (ball
-        # over the net, time 0): keep the NaN so the envs' divergence checks see it and void the point.
-        self.ball.batch.expand("opt.disableflags")[:] |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
         self.humanoid_sides = [i for i, s in enumerate(self.sides) if s.kind == "humanoid"]
         self.floating_sides = [i for i, s in enumerate(self.sides) if s.kind == "floating"]
         self.bodies = None

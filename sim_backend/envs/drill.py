@@ -122,7 +122,8 @@ class DrillEnv(VecEnv):
         fallen = np.zeros(self.n_envs, bool)
         if self.humanoid:
             pelvis_z = self.sim.bodies.qpos[:, self.sim.bodies.world.players[0].root_qpos.start + 2]
-            fallen = pelvis_z < cfg.fall_height_m
+            # NaN compares False: a diverged body counts as fallen and is reset to the ready pose.
+            fallen = ~(pelvis_z >= cfg.fall_height_m) | ~np.all(np.isfinite(self.sim.bodies.qvel), axis=1)
             outcome[(outcome == RUNNING) & fallen] = FELL
         bad = ~np.all(np.isfinite(self.sim.ball.qvel), axis=1)
         outcome[(outcome == RUNNING) & bad] = TIMEOUT

@@ -117,10 +117,16 @@ class MatchEnv(VecEnv):
         reward = np.zeros((self.n_envs, 2))
         done = np.zeros(self.n_envs, bool)
         winner = np.full(self.n_envs, -1)
+        body_bad = np.zeros(self.n_envs, bool)
+        if self.sim.bodies is not None:
+            b = self.sim.bodies
+            body_bad = ~np.all(np.isfinite(b.qpos), axis=1) | ~np.all(np.isfinite(b.qvel), axis=1)
         for i, ref in enumerate(self.referees):
             t = float(ball.time[i])
             if ref.in_play and bad[i]:
                 ref.void(f"diverged: ball position {ball.ball_pos[i].tolist()}", t)
+            elif ref.in_play and body_bad[i]:
+                ref.void("diverged: a humanoid's state is not finite", t)
             elif ref.in_play and gone[i]:
                 ref.left_play(t, ball.ball_pos[i])
             elif ref.in_play and self.point_s[i] > self.config.max_point_s:
