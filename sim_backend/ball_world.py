@@ -246,6 +246,9 @@ class BallWorld:
             [physics.table_restitution] + [physics.net_restitution] * 3 + [physics.floor_restitution]
         )
         self.surface_restitution = np.array(restitution + [physics.paddle_restitution] * n_paddles)
+        # Balls put somewhere by set_ball since the last advance: their contacts can't be dated back
+        # into the previous block (they weren't there).
+        self._placed = np.ones(n_envs, dtype=bool)
 
     # ---- state access -------------------------------------------------------------------------
     @property
@@ -278,6 +281,7 @@ class BallWorld:
         _check_finite("ball position", pos)
         _check_finite("ball velocity", vel)
         _check_finite("ball spin", spin)
+        self._placed[ids] = True
         self.qpos[ids, 0:3] = pos
         self.qpos[ids, 3:7] = (1.0, 0.0, 0.0, 0.0)
         self.qvel[ids, 0:3] = vel
@@ -328,6 +332,7 @@ class BallWorld:
         t0 = self.time.copy()
         rec = self.batch.rollout(n_substeps, record=("qpos", "qvel", "sensordata"))
         self.substep_qpos, self.substep_qvel = rec["qpos"], rec["qvel"]
+        placed, self._placed = self._placed, np.zeros(self.n_envs, dtype=bool)
         n, k = self.n_envs, n_substeps
         sensors = rec["sensordata"].reshape(n, k, len(self.surface_kind), SENSOR_WIDTH)
         pushing = sensors[..., 1] > 0.0  # normal force of each pair at each substep
@@ -377,7 +382,8 @@ class BallWorld:
         # substep: date it back, and move the ball out as if it had bounced then (it left up to
         # (1 + e) x one substep of approach too deep, 10 mm for an 8 m/s drop).
         closing = np.maximum(-approach, 1e-9)
-        frac = np.clip(dist / closing, -dt, dt)
+        earliest = np.where((j == 0) & placed[env], 0.0, -dt)
+        frac = np.maximum(np.minimum(dist / closing, dt), earliest)
         late_shift = (vel_out - vel_in) * np.maximum(-frac, 0.0)[:, None]
         # The substeps from the contact on ran without the tangential impulse: add it, and its displacement.
         after = np.arange(k)[None, :] >= j[:, None]  # (c, k)

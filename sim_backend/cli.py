@@ -69,10 +69,23 @@ def _settings(args: argparse.Namespace) -> MatchSettings:
     )
 
 
+def _check_output(path: str | Path, what: str, suffixes: tuple[str, ...] = ()) -> None:
+    """Refuse an output path that can't be written before any work is done (and anything is written)."""
+    path = Path(path)
+    if suffixes and path.suffix not in suffixes:
+        raise SettingsError(f"{what}: {str(path)!r} must end in one of {', '.join(suffixes)}")
+    if not path.parent.is_dir():
+        raise SettingsError(f"{what}: directory {str(path.parent)!r} does not exist")
+
+
 def cmd_simulate(args: argparse.Namespace) -> int:
     from sim_backend.match import simulate
+    from sim_backend.usd_export import USD_SUFFIXES
 
     settings = _settings(args)
+    _check_output(args.out, "--out")
+    if args.usd:
+        _check_output(args.usd, "--usd", USD_SUFFIXES)
     bar = ProgressBar("simulate", not args.quiet)
     rec = simulate(settings, progress=bar)
     path = save_recording(rec, args.out)
@@ -89,8 +102,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_export_usd(args: argparse.Namespace) -> int:
-    from sim_backend.usd_export import export_usd
+    from sim_backend.usd_export import USD_SUFFIXES, export_usd
 
+    _check_output(args.out, "out", USD_SUFFIXES)
     rec = load_recording(args.recording)
     print(export_usd(rec, args.out))
     return 0

@@ -121,10 +121,16 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
 
     def record(t_frame: float, qpos: np.ndarray, qvel: np.ndarray) -> None:
         frames.time.append(t_frame)
-        frames.ball_pos.append(qpos[0:3].copy())
-        frames.ball_vel.append(qvel[0:3].copy())
-        frames.ball_quat.append(qpos[3:7].copy())
-        frames.ball_spin.append(quat.rotate(tuple(qpos[3:7]), tuple(qvel[3:6])))
+        if frames.ball_pos and not math.isfinite(float(qpos[0:7].sum() + qvel[0:6].sum())):
+            # The ball world diverged inside a block of substeps (the point is voided when the block ends):
+            # show the ball where it last was finite rather than write NaN into the recording.
+            for track in (frames.ball_pos, frames.ball_vel, frames.ball_quat, frames.ball_spin):
+                track.append(track[-1])
+        else:
+            frames.ball_pos.append(qpos[0:3].copy())
+            frames.ball_vel.append(qvel[0:3].copy())
+            frames.ball_quat.append(qpos[3:7].copy())
+            frames.ball_spin.append(quat.rotate(tuple(qpos[3:7]), tuple(qvel[3:6])))
         pos, rot, vel, bpos, bquat, joints = [], [], [], [], [], []
         for p in players:
             c = p.paddle(t_frame)

@@ -60,6 +60,10 @@ class Referee:
         skill: str | None = None,
     ) -> RallyOutcome | None:
         """Log and judge one contact (surface codes as in ball_world: 3 + k is player k's paddle)."""
+        if self.events and t_s < self.events[-1]["t"]:
+            # A contact found only in the block after the one at whose end an event was logged (a void,
+            # the ball leaving the area) is dated back up to a substep, maybe before it: keep time order.
+            t_s = float(self.events[-1]["t"])
         p = tuple(float(x) for x in pos)
         if surface == SURFACE_TABLE:
             side = 0 if p[0] < 0 else 1

@@ -36,9 +36,14 @@ def summarize_events(events: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     points_won = [0, 0]
     errors: list[float] = []
     missed = unresolved = 0
+    # After a rally's end and before the next serve the ball is dead: a paddle still finishing its swing
+    # may touch it (e.g. after a rally voided for length), but that stroke belongs to no rally.
+    dead = False
     for i, e in enumerate(events):
         kind = e["kind"]
-        if kind == "hit":
+        if kind == "serve":
+            dead = False
+        if kind == "hit" and not dead:
             hits_in_rally += 1
             if e["target"] is not None:
                 outcome = _landing(events, i)
@@ -54,6 +59,7 @@ def summarize_events(events: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             final_score, final_games = list(e["score"]), list(e["games"])
         if kind in _RALLY_ENDS:
             hits_in_rally = 0
+            dead = True
     kinds = Counter(e["kind"] for e in events)
     return {
         "points": kinds["point"],
