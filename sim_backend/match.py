@@ -184,6 +184,8 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
         handle(contacts)
 
     def handle(contacts) -> None:
+        if holding:
+            return  # the ball rests in the server's hand: nothing it touches counts
         for i in range(len(contacts.env)):
             surface = int(contacts.surface[i])
             hitter = surface - 3 if surface >= 3 else None
@@ -238,6 +240,11 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
         toss_pos = np.array(
             [sign * (TABLE.half_length_m + 0.12), rng.uniform(-0.35, 0.35), TABLE.surface_z_m + 0.14]
         )
+        if settings.players[server].kind == "humanoid":
+            # Toss from the free hand's side, clear of the paddle held in front of the body.
+            paddle_y = players[server].paddle(t).pos[1]
+            if abs(toss_pos[1] - paddle_y) < 0.3:
+                toss_pos[1] = paddle_y + (0.3 if paddle_y <= 0 else -0.3)
         hold_until = t + TOSS_HOLD_S
         holding = True
         while t < hold_until - 1e-9:
