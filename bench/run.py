@@ -149,7 +149,7 @@ def main() -> None:
         factor, sim_s = match_realtime(players, 2 if q else 8)
         lines.append(f"| {label} | {sim_s:.1f} | {factor:.1f} |")
         print(lines[-1], flush=True)
-    n_rallies = 20 if q else 200
+    n_rallies = 20 if q else 210  # voided rallies count a quarter, so 210 asked leave >= 200 decided
     r = rally_quality(n_rallies, seed=0)
     s = r["summary"]
     land = s["landing_error_m"]
