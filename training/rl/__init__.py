@@ -1,0 +1,1 @@
+"""On-policy RL in the manner of rsl_rl: modules, storage, PPO, a runner with checkpoints."""
