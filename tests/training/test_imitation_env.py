@@ -1,0 +1,64 @@
+"""The imitation env: reference state initialisation, relative PD targets, tracking reward, early termination."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sim_backend.humanoid import joint_names
+from training.envs.imitation import ImitationEnv
+from training.motions.kinematics import make_clip, player_model
+
+
+def _arm_swing_clip(amplitude_rad: float = 0.4):
+    pm = player_model()
+    p = pm.player
+    ready = pm.ready_qpos()[p.root_qpos.start : p.joint_qpos.stop]
+    fps, frames = 60.0, 120
+    qpos = np.tile(ready, (frames, 1))
+    shoulder = 7 + list(joint_names(pm.config)).index("right_shoulder_y")
+    qpos[:, shoulder] += amplitude_rad * np.sin(2 * np.pi * np.arange(frames) / fps)
+    return make_clip(
+        pm, qpos, fps, "forehand_drive", 60, np.ones((frames, 2), bool), {"name": "test", "params": {}}
+    )
+
+
+def test_reset_starts_on_a_clip_frame_with_its_velocities():
+    clip = _arm_swing_clip()
+    env = ImitationEnv(4, [clip], seed=3)
+    p = env.player
+    for i in range(4):
+        f = int(round(env.start_s[i] * clip.fps))
+        assert np.allclose(env.bodies.qpos[i, p.root_qpos.start : p.joint_qpos.stop], clip.qpos[f])
+        # Hinge velocity of the swinging shoulder: the forward difference of the clip's angles.
+        j = list(joint_names(clip.config)).index("right_shoulder_y")
+        expected = (clip.qpos[f + 1, 7 + j] - clip.qpos[f, 7 + j]) * clip.fps
+        assert np.isclose(env.bodies.qvel[i, p.joint_qvel.start + j], expected)
+
+
+def test_zero_offsets_track_an_easy_clip_and_bad_offsets_score_less():
+    clip = _arm_swing_clip()
+    env = ImitationEnv(8, [clip], seed=0)
+    good = [env.step(np.zeros((8, 31))) for _ in range(40)]
+    assert min(r.reward.min() for r in good) > 0.9  # five terms, weights summing to 1, all near exp(0)
+    assert not any(r.info["failed"].any() for r in good)
+    env = ImitationEnv(8, [clip], seed=0)
+    bad = [env.step(np.full((8, 31), 0.6)) for _ in range(40)]
+    assert np.mean([r.reward.mean() for r in bad]) < 0.6
+
+
+def test_falling_terminates_and_resets():
+    clip = _arm_swing_clip(0.0)
+    env = ImitationEnv(2, [clip], seed=0)
+    # Knees and hips driven to their limits fold the body: the pelvis drops or it drifts off the clip.
+    crouch = np.zeros((2, 31))
+    names = list(joint_names(clip.config))
+    for n in ("right_knee", "left_knee"):
+        crouch[:, names.index(n)] = 1.0
+    for n in ("right_hip_y", "left_hip_y"):
+        crouch[:, names.index(n)] = -1.0
+    failed = np.zeros(2, bool)
+    for _ in range(90):
+        r = env.step(crouch * 4)
+        failed |= r.info["failed"]
+    assert failed.all()
+    assert np.all(env.bodies.qpos[:, env.player.root_qpos.start + 2] > 0.7)  # reset to a standing frame

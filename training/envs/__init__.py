@@ -1,0 +1,1 @@
+"""Training environments built on sim_backend's batched stepping."""
