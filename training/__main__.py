@@ -53,9 +53,73 @@ def smoke(samples: int, out: Path, n_envs: int = 32, seed: int = 0, quiet: bool 
     }
 
 
+def imitate(skill: str, samples: int, out: Path, n_envs: int, seed: int, motions: Path) -> dict:
+    """Train the latent-conditioned imitation policy of `skill` ("universal": every skill's clips)."""
+    from sim_backend.bundle import Segment, Spec
+    from training.envs.imitation import ACTION_SPEC
+    from training.envs.imitation import OBS_SPEC as IMITATION_OBS
+    from training.imitation.learner import ImitationLearner, ImitationLearnerConfig
+    from training.motions.clip import load_clip
+
+    pattern = "*.npz" if skill == "universal" else f"{skill}_*.npz"
+    paths = sorted(p for p in motions.glob(pattern) if skill != "universal" or not p.name.startswith("ready"))
+    if not paths:
+        raise SystemExit(f"error: no clips matching {pattern!r} in {motions}")
+    clips = [load_clip(p) for p in paths]
+    config = ImitationLearnerConfig(n_envs=n_envs, total_samples=samples, seed=seed)
+    learner = ImitationLearner(clips, config, out)
+    history = learner.train()
+    obs_spec = Spec((*IMITATION_OBS.segments, Segment("latent", config.latent_size)))
+    manifest = {
+        "name": f"imitation_{skill}",
+        "kind": "imitation",
+        "skill": None if skill == "universal" else skill,
+        "control_hz": config.env.control_hz,
+        "action_scale_rad": config.env.action_scale_rad,
+        "latent_size": config.latent_size,
+        "provenance": {
+            "command": " ".join(sys.argv),
+            "config": json.loads(json.dumps(config, default=lambda o: getattr(o, "__dict__", str(o)))),
+            "commit": _commit(),
+            "samples": learner.samples,
+            "wall_clock_s": learner.wall_s,
+            "clips": [p.name for p in paths],
+        },
+    }
+    export_actor(
+        out / f"imitation_{skill}.npz", learner.policy, _with_latent(learner), obs_spec, ACTION_SPEC, manifest
+    )
+    last = history[-1] if history else {}
+    return {
+        k: last.get(k) for k in ("samples", "wall_s", "tracking_reward", "style_reward", "encoder_reward")
+    }
+
+
+def _with_latent(learner):
+    """The learner's normaliser extended over the latent (mean 0, std 1): the bundle's input is [obs, z]."""
+    import torch
+
+    from training.rl.normalizer import RunningNormalizer
+
+    n = learner.normalizer
+    size = learner.config.latent_size
+    ext = RunningNormalizer(len(n.mean) + size, n.clip, n.epsilon)
+    with torch.no_grad():
+        ext.mean.copy_(torch.cat([n.mean.cpu(), torch.zeros(size, dtype=torch.float64)]))
+        ext.var.copy_(torch.cat([n.var.cpu(), torch.full((size,), 1.0 - n.epsilon, dtype=torch.float64)]))
+    return ext
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(prog="python -m training")
     sub = parser.add_subparsers(dest="command", required=True)
+    im = sub.add_parser("imitate", help="train a latent-conditioned imitation policy on reference clips")
+    im.add_argument("--skill", default="universal", help="a skill name, or universal (all stroke clips)")
+    im.add_argument("--samples", type=int, default=2_000_000)
+    im.add_argument("--out", default="runs/imitation")
+    im.add_argument("--envs", type=int, default=64)
+    im.add_argument("--seed", type=int, default=0)
+    im.add_argument("--motions", default="presets/motions")
     s = sub.add_parser("smoke", help="PPO on the floating-reach task; shows that learning happens")
     s.add_argument("--samples", type=int, default=60_000)
     s.add_argument("--out", default="runs/smoke")
@@ -64,6 +128,12 @@ def main() -> None:
     args = parser.parse_args()
     if args.command == "smoke":
         print(json.dumps(smoke(args.samples, Path(args.out), args.envs, args.seed)))
+    elif args.command == "imitate":
+        print(
+            json.dumps(
+                imitate(args.skill, args.samples, Path(args.out), args.envs, args.seed, Path(args.motions))
+            )
+        )
 
 
 if __name__ == "__main__":

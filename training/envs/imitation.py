@@ -22,6 +22,7 @@ from sim_backend.envs import StepResult, VecEnv
 from sim_backend.envs import observations as obs_lib
 from sim_backend.envs.body_batch import BodyBatch
 from sim_backend.humanoid import BODY_NAMES, NUM_ACTUATED_DOF, joint_ranges_rad
+from training.imitation.features import KEY_BODIES, frame_features
 from training.motions.clip import MotionClip
 
 END_EFFECTORS = ("head", "right_hand", "left_hand", "right_foot", "left_foot")
@@ -191,9 +192,24 @@ class ImitationEnv(VecEnv):
         reward = np.where(finite, reward, 0.0)
         timeout = (self.steps >= cfg.max_steps) | self._ended()
         done = failed | timeout
-        info = {"failed": failed, "timeout": timeout & ~failed, "body_error_m": body_err}
+        # The transition's end state, before done envs are reset (the style discriminator's input).
+        info = {
+            "failed": failed,
+            "timeout": timeout & ~failed,
+            "body_error_m": body_err,
+            "tracking_reward": reward,
+            "motion_features": self.motion_features(),
+        }
         self._reset(np.nonzero(done)[0])
         return StepResult(self._observe(), reward, done, info)
+
+    def motion_features(self) -> np.ndarray:
+        """(n, FRAME_SIZE) style features of the current state (training.imitation.features)."""
+        p, b = self.player, self.bodies
+        key = self.xpos[:, [p.body_ids[BODY_NAMES.index(n)] for n in KEY_BODIES]]
+        qpos = b.qpos[:, p.root_qpos.start : p.joint_qpos.stop]
+        qvel = b.qvel[:, p.root_qvel.start : p.joint_qvel.stop]
+        return np.nan_to_num(frame_features(qpos, qvel, key))
 
     def _observe(self) -> np.ndarray:
         p, b = self.player, self.bodies

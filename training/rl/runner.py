@@ -24,9 +24,12 @@ from training.rl.storage import RolloutStorage
 
 
 def pick_device(name: str) -> torch.device:
-    if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    return torch.device(name)
+    """CUDA when present ("auto"), else the CPU, where torch gets one thread: the simulator has the others,
+    and two-core machines ran small layers 50x slower with torch's thread pool fighting MuJoCo's."""
+    device = torch.device(("cuda" if torch.cuda.is_available() else "cpu") if name == "auto" else name)
+    if device.type == "cpu":
+        torch.set_num_threads(1)
+    return device
 
 
 class OnPolicyRunner:

@@ -1,0 +1,58 @@
+"""The imitation learner runs end to end, resumes, and exports a bundle numpy runs like torch (with z)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from sim_backend.bundle import Segment, Spec, load_bundle
+from tests.training.test_imitation_env import _arm_swing_clip
+from training.__main__ import _with_latent
+from training.envs.imitation import ACTION_SPEC, OBS_SPEC
+from training.export import export_actor
+from training.imitation.learner import ImitationLearner, ImitationLearnerConfig
+from training.rl.config import PPOConfig
+
+SMALL = PPOConfig(hidden_sizes=(32, 32), action_std=0.05, minibatch_size=256, steps_per_env=8, epochs=2)
+
+
+def test_learner_trains_resumes_and_exports(tmp_path):
+    clips = [_arm_swing_clip(0.3), _arm_swing_clip(0.5)]
+    cfg = ImitationLearnerConfig(n_envs=8, total_samples=128, latent_size=4, style_hidden=(32,), ppo=SMALL)
+    learner = ImitationLearner(clips, cfg, tmp_path, quiet=True)
+    history = learner.train()
+    assert [h["samples"] for h in history] == [64, 128]
+    for h in history:
+        assert 0.0 < h["tracking_reward"] <= 1.0  # weights sum to 1, each term in (0, 1]
+        assert h["style_reward"] > 0.0  # -log(1 - D) > 0 for any D in (0, 1)
+        assert -1.0 <= h["encoder_reward"] <= 1.0  # a cosine
+    more = ImitationLearner(
+        clips, ImitationLearnerConfig(**{**cfg.__dict__, "total_samples": 192}), tmp_path, quiet=True
+    )
+    assert more.samples == 128
+    assert [h["samples"] for h in more.train()] == [192]
+
+    spec = Spec((*OBS_SPEC.segments, Segment("latent", 4)))
+    path = export_actor(
+        tmp_path / "b.npz",
+        more.policy,
+        _with_latent(more),
+        spec,
+        ACTION_SPEC,
+        {"name": "t", "kind": "imitation", "skill": None, "control_hz": 30.0},
+        dtype=np.float32,
+    )
+    bundle = load_bundle(path)
+    obs = np.random.default_rng(0).normal(size=(5, OBS_SPEC.size))
+    z = np.random.default_rng(1).normal(size=(5, 4))
+    z /= np.linalg.norm(z, axis=1, keepdims=True)
+    with torch.no_grad():
+        x = torch.cat(
+            [
+                more.normalizer(torch.as_tensor(obs, dtype=torch.float32)),
+                torch.as_tensor(z, dtype=torch.float32),
+            ],
+            -1,
+        )
+        expected = more.policy.actor(x).double().numpy()
+    assert np.max(np.abs(bundle.act(np.concatenate([obs, z], 1)) - expected)) < 1e-5

@@ -1,0 +1,1 @@
+"""Latent-conditioned imitation: style features, the learner, skill fine-tuning."""
