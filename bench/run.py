@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import os
 import platform
+import re
 import subprocess
 import sys
 import time
@@ -168,7 +169,14 @@ def main() -> None:
         f"- {r['sim_s']:.0f} s of play simulated in {r['wall_s']:.0f} s",
     ]
     print("\n".join(lines[-6:]), flush=True)
-    Path(args.out).write_text("\n".join(lines) + "\n")
+    out = Path(args.out)
+    # Keep the section bench/bake.py writes (it needs Blender, so it is run on its own).
+    kept = (
+        re.search(r"<!-- bake benchmark: begin -->.*?<!-- bake benchmark: end -->", out.read_text(), re.S)
+        if out.exists()
+        else None
+    )
+    out.write_text("\n".join(lines) + "\n" + (f"\n{kept.group(0)}\n" if kept else ""))
     print(f"wrote {args.out}")
 
 

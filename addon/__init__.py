@@ -1,0 +1,27 @@
+"""The Blender layer: properties, operators, panels, preferences, scene/rig building and baking.
+
+It reaches the backend through `sim_backend.match.simulate` (in a worker process, see worker.py)
+and reads recordings with `sim_backend.recording.load_recording` (numpy only).
+"""
+
+from __future__ import annotations
+
+import bpy
+
+from . import ops, ops_output, panels, prefs, props
+from .backend import release_sim_backend
+
+CLASSES = (*props.CLASSES, *prefs.CLASSES, *ops.CLASSES, *ops_output.CLASSES, *panels.CLASSES)
+
+
+def register() -> None:
+    for cls in CLASSES:
+        bpy.utils.register_class(cls)
+    props.register_properties()
+
+
+def unregister() -> None:
+    props.unregister_properties()
+    for cls in reversed(CLASSES):
+        bpy.utils.unregister_class(cls)
+    release_sim_backend()

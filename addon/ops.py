@@ -1,0 +1,214 @@
+"""Operators: build the arena, simulate (without freezing the UI; Esc cancels), bake, edit the shot list."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+
+import bpy
+
+from . import bake, cameras, prefs, props, scene_parts, worker
+from .backend import ensure_sim_backend, load_recording
+
+
+def recording_path(settings: props.TTS_Settings) -> Path:
+    """The recording's absolute path ('//' is the .blend's folder, or the temp folder when unsaved)."""
+    raw = settings.recording_path or "//table_tennis.npz"
+    if raw.startswith("//") and not bpy.data.filepath:
+        return Path(tempfile.gettempdir()) / raw[2:]
+    return Path(bpy.path.abspath(raw))
+
+
+def character_targets(settings: props.TTS_Settings) -> dict[int, bake.CharacterTarget]:
+    """The user rigs chosen in the panel, by player (players without one get the built-in rig)."""
+    out = {}
+    for i, player in enumerate((settings.player_0, settings.player_1)):
+        if player.rig is None:
+            continue
+        custom = None
+        if player.bone_map == "CUSTOM":
+            if player.custom_map is None:
+                raise ValueError(f"player {i}: the custom bone map needs a text block")
+            try:
+                custom = json.loads(player.custom_map.as_string())
+            except json.JSONDecodeError as e:
+                raise ValueError(
+                    f"player {i}: bone map text {player.custom_map.name!r} is not JSON: {e}"
+                ) from None
+        out[i] = bake.CharacterTarget(player.rig, player.bone_map, custom, props.FACINGS[player.rest_facing])
+    return out
+
+
+def bake_file(context: bpy.types.Context, path: Path) -> bake.BakeResult:
+    settings = context.scene.tabletennis
+    rec = load_recording(path)
+    return bake.bake(
+        context.scene,
+        rec,
+        frame_start=settings.frame_start,
+        characters=character_targets(settings),
+        set_frame_range=settings.set_frame_range,
+    )
+
+
+class TABLETENNIS_OT_create_arena(bpy.types.Operator):
+    """Add the floor, the table and the net (replacing an arena made earlier) and a sun"""
+
+    bl_idname = "tabletennis.create_arena"
+    bl_label = "Create Arena"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        scene_parts.build_arena(context.scene)
+        cameras.add_light(context.scene)
+        if context.scene.camera is None:
+            cameras.add_camera_rig(context.scene, context.scene.tabletennis.camera_rig)
+        self.report({"INFO"}, "Arena created")
+        return {"FINISHED"}
+
+
+class TABLETENNIS_OT_bake(bpy.types.Operator):
+    """Bake the recording onto the ball, paddles and characters (replaces only an earlier bake)"""
+
+    bl_idname = "tabletennis.bake"
+    bl_label = "Bake Recording"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        settings = context.scene.tabletennis
+        path = recording_path(settings)
+        try:
+            result = bake_file(context, path)
+        except (OSError, ValueError) as e:
+            settings.status = f"Bake failed: {e}"
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        settings.status = f"Baked {result.n_keys} keys, frames {result.frame_start}-{result.frame_end} in {result.seconds:.2f} s"
+        self.report({"INFO"}, settings.status)
+        return {"FINISHED"}
+
+
+class TABLETENNIS_OT_simulate(bpy.types.Operator):
+    """Simulate the match in a separate process (Esc cancels), write the recording and bake it"""
+
+    bl_idname = "tabletennis.simulate"
+    bl_label = "Simulate"
+    bl_options = {"REGISTER"}
+
+    _job: worker.SimulationJob | None = None
+    _timer = None
+
+    def _finish(self, context, path: Path) -> None:
+        settings = context.scene.tabletennis
+        settings.progress = 1.0
+        settings.status = f"Simulated: {path.name}"
+        if settings.bake_after_simulate:
+            bpy.ops.tabletennis.bake()
+
+    def execute(self, context):
+        settings = context.scene.tabletennis
+        request = props.settings_request(settings)
+        out = recording_path(settings)
+        # Settings are validated by sim_backend where it runs (MuJoCo is never imported into the GUI).
+        ensure_sim_backend()
+        if bpy.app.background:
+            # No timers or modal handlers under -b: simulate synchronously.
+            preferences = prefs.preferences(context)
+            try:
+                if preferences is None or preferences.background_in_process:
+                    worker.simulate_to_file(request, out)
+                else:
+                    job = worker.SimulationJob(request, out)
+                    job.start()
+                    job.wait()
+                    if job.error:
+                        raise RuntimeError(job.error)
+            except Exception as e:  # shown to the user; the recording is written atomically
+                settings.status = f"Simulation failed: {e}"
+                self.report({"ERROR"}, settings.status)
+                return {"CANCELLED"}
+            self._finish(context, out)
+            return {"FINISHED"}
+        self._job = worker.SimulationJob(request, out)
+        self._job.start()
+        settings.progress, settings.status = 0.0, "Simulating… (Esc cancels)"
+        wm = context.window_manager
+        self._timer = wm.event_timer_add(0.2, window=context.window)
+        wm.modal_handler_add(self)
+        wm.progress_begin(0, 100)
+        return {"RUNNING_MODAL"}
+
+    def _end(self, context) -> None:
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        wm.progress_end()
+        context.workspace.status_text_set(None)
+        for area in context.screen.areas if context.screen else ():
+            area.tag_redraw()
+
+    def modal(self, context, event):
+        settings = context.scene.tabletennis
+        if event.type == "ESC":
+            self._job.cancel()
+            self._end(context)
+            settings.status = "Simulation cancelled"
+            self.report({"WARNING"}, settings.status)
+            return {"CANCELLED"}
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        done = self._job.poll()
+        settings.progress = self._job.fraction
+        context.window_manager.progress_update(int(self._job.fraction * 100))
+        context.workspace.status_text_set(
+            f"Table Tennis: simulating {self._job.text} ({self._job.fraction:.0%}), Esc cancels"
+        )
+        for area in context.screen.areas if context.screen else ():
+            if area.type == "VIEW_3D":
+                area.tag_redraw()
+        if not done:
+            return {"PASS_THROUGH"}
+        self._end(context)
+        if self._job.error:
+            settings.status = f"Simulation failed: {self._job.error}"
+            self.report({"ERROR"}, settings.status)
+            return {"CANCELLED"}
+        self._finish(context, self._job.result)
+        return {"FINISHED"}
+
+
+class TABLETENNIS_OT_shot_add(bpy.types.Operator):
+    """Add a directed shot to the end of the list"""
+
+    bl_idname = "tabletennis.shot_add"
+    bl_label = "Add Shot"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        context.scene.tabletennis.shots.add()
+        return {"FINISHED"}
+
+
+class TABLETENNIS_OT_shot_remove(bpy.types.Operator):
+    """Remove a directed shot"""
+
+    bl_idname = "tabletennis.shot_remove"
+    bl_label = "Remove Shot"
+    bl_options = {"REGISTER", "UNDO"}
+
+    index: bpy.props.IntProperty(name="Index", description="Which shot to remove", default=0, min=0)
+
+    def execute(self, context):
+        shots = context.scene.tabletennis.shots
+        if self.index < len(shots):
+            shots.remove(self.index)
+        return {"FINISHED"}
+
+
+CLASSES = (
+    TABLETENNIS_OT_create_arena,
+    TABLETENNIS_OT_simulate,
+    TABLETENNIS_OT_bake,
+    TABLETENNIS_OT_shot_add,
+    TABLETENNIS_OT_shot_remove,
+)

@@ -1,0 +1,250 @@
+"""Scene properties: what to simulate, where the recording is, how to bake and render it."""
+
+from __future__ import annotations
+
+import bpy
+from bpy.props import (
+    BoolProperty,
+    CollectionProperty,
+    EnumProperty,
+    FloatProperty,
+    FloatVectorProperty,
+    IntProperty,
+    PointerProperty,
+    StringProperty,
+)
+
+SKILLS = (
+    ("forehand_drive", "Forehand drive", "A long topspin stroke on the forehand side"),
+    ("forehand_push", "Forehand push", "A short, slow return with an open face"),
+    ("forehand_smash", "Forehand smash", "A high contact with the largest swing"),
+    ("backhand_drive", "Backhand drive", "A drive played in front of the body"),
+    ("backhand_push", "Backhand push", "A short backhand return"),
+)
+FACINGS = {"+X": (1.0, 0.0, 0.0), "-X": (-1.0, 0.0, 0.0), "+Y": (0.0, 1.0, 0.0), "-Y": (0.0, -1.0, 0.0)}
+
+
+def _is_armature(_self, obj: bpy.types.Object) -> bool:
+    return obj.type == "ARMATURE" and "tts_role" not in obj
+
+
+class TTS_PlayerSettings(bpy.types.PropertyGroup):
+    """One player: kind, handedness and height for the simulation; the character to bake onto."""
+
+    kind: EnumProperty(
+        name="Kind",
+        description="Who plays",
+        items=(
+            ("floating", "Floating paddle", "A paddle with no body, driven by the analytic racket planner"),
+            (
+                "humanoid",
+                "Humanoid",
+                "The simulated humanoid (holds its ready pose until learned controllers ship)",
+            ),
+        ),
+        default="floating",
+    )
+    handedness: EnumProperty(
+        name="Hand",
+        description="The playing hand of a humanoid",
+        items=(("right", "Right", "Right-handed"), ("left", "Left", "Left-handed")),
+        default="right",
+    )
+    height_m: FloatProperty(
+        name="Height",
+        description="Sole-to-head-top height of a humanoid, in metres",
+        default=1.75,
+        min=1.4,
+        max=2.1,
+        unit="LENGTH",
+    )
+    rig: PointerProperty(
+        name="Rig",
+        description="Your armature to bake this humanoid onto; empty: the built-in character",
+        type=bpy.types.Object,
+        poll=_is_armature,
+    )
+    bone_map: EnumProperty(
+        name="Bone map",
+        description="How the simulation's bodies map onto the rig's bones",
+        items=(
+            ("MIXAMO", "Mixamo", "mixamorig:Hips, Spine, Neck, RightArm, ..."),
+            (
+                "RIGIFY",
+                "Rigify (FK)",
+                "torso, chest, neck, upper_arm_fk.R, ... (the FK controls, never DEF- bones)",
+            ),
+            ("CUSTOM", "Custom", "A JSON text block {body name: bone name}"),
+        ),
+        default="MIXAMO",
+    )
+    custom_map: PointerProperty(
+        name="Map text",
+        description="Text block holding a JSON object {body name: bone name} (bodies as in docs/bodies.md)",
+        type=bpy.types.Text,
+    )
+    rest_facing: EnumProperty(
+        name="Rig faces",
+        description="The world direction the rig faces in its rest pose",
+        items=[(k, k, f"The rig's rest pose faces {k}") for k in FACINGS],
+        default="-Y",
+    )
+
+
+class TTS_Shot(bpy.types.PropertyGroup):
+    """One directed shot: player, skill and landing target."""
+
+    player: EnumProperty(
+        name="Player",
+        description="Who plays this shot",
+        items=(
+            ("ANY", "Whoever", "Whoever's turn it is"),
+            ("0", "Player 0", "Player 0"),
+            ("1", "Player 1", "Player 1"),
+        ),
+        default="ANY",
+    )
+    skill: EnumProperty(
+        name="Skill", description="The stroke to play", items=SKILLS, default="forehand_drive"
+    )
+    target: FloatVectorProperty(
+        name="Target",
+        description="Landing point on the opponent's half (x along the table, y across), metres",
+        size=2,
+        default=(1.0, 0.3),
+        unit="LENGTH",
+    )
+
+
+class TTS_Settings(bpy.types.PropertyGroup):
+    """Everything the Table Tennis panels edit (Scene.tabletennis)."""
+
+    mode: EnumProperty(
+        name="Mode",
+        description="A competitive match to 11 or cooperative rallies",
+        items=(
+            ("match", "Match", "Competitive points with the ITTF rules"),
+            ("rally", "Rally", "Cooperative rallies"),
+        ),
+        default="match",
+    )
+    points: IntProperty(
+        name="Points", description="Points (match) or rallies (rally mode) to play", default=3, min=1, max=500
+    )
+    seed: IntProperty(name="Seed", description="Random seed of the simulation", default=0, min=0)
+    rate_hz: FloatProperty(
+        name="Rate",
+        description="Recording rate, frames per second of simulated time",
+        default=120.0,
+        min=120.0,
+        max=600.0,
+    )
+    first_server: IntProperty(
+        name="First server", description="Which player serves first", default=0, min=0, max=1
+    )
+    player_0: PointerProperty(
+        type=TTS_PlayerSettings, name="Player 0", description="The player at negative x"
+    )
+    player_1: PointerProperty(
+        type=TTS_PlayerSettings, name="Player 1", description="The player at positive x"
+    )
+    shots: CollectionProperty(type=TTS_Shot, name="Shots", description="Directed shots, played in order")
+    recording_path: StringProperty(
+        name="Recording",
+        description="The recording (.npz) to bake; Simulate writes it here",
+        default="//table_tennis.npz",
+        subtype="FILE_PATH",
+    )
+    frame_start: IntProperty(
+        name="Start frame", description="Frame at which the recording's first sample lands", default=1
+    )
+    set_frame_range: BoolProperty(
+        name="Set frame range", description="Fit the scene's frame range to the bake", default=True
+    )
+    bake_after_simulate: BoolProperty(
+        name="Bake when done",
+        description="Bake the recording as soon as the simulation finishes",
+        default=True,
+    )
+    camera_rig: EnumProperty(
+        name="Camera",
+        description="Camera rig to add",
+        items=(
+            ("BROADCAST", "Broadcast", "High behind player 0, looking down the table"),
+            ("SIDE", "Side line", "Level with the net, from the -y side"),
+            ("BEHIND", "Behind player 0", "At eye height behind player 0, the player's view of the table"),
+            ("FOLLOW", "Follow ball", "From the side, tracking the ball"),
+        ),
+        default="BROADCAST",
+    )
+    render_engine: EnumProperty(
+        name="Engine",
+        description="Render engine (EEVEE needs a GPU to be fast; Workbench and Cycles run on the CPU)",
+        items=(
+            ("BLENDER_WORKBENCH", "Workbench", "Fast flat shading"),
+            ("CYCLES", "Cycles", "Path tracing"),
+            ("BLENDER_EEVEE", "EEVEE", "Real-time engine (slow without a GPU)"),
+        ),
+        default="BLENDER_WORKBENCH",
+    )
+    render_format: EnumProperty(
+        name="Format",
+        description="What Render Animation writes",
+        items=(
+            ("PNG", "PNG frames", "One PNG file per frame"),
+            ("FFMPEG", "Video", "One MPEG-4 (H.264) video"),
+        ),
+        default="PNG",
+    )
+    render_samples: IntProperty(
+        name="Samples", description="Cycles samples per pixel", default=16, min=1, max=4096
+    )
+    render_path: StringProperty(
+        name="Output", description="Where renders are written", default="//render/", subtype="FILE_PATH"
+    )
+    # Progress of a running simulation (shown in the panel).
+    progress: FloatProperty(
+        name="Progress",
+        description="Progress of the running simulation",
+        default=0.0,
+        min=0.0,
+        max=1.0,
+        subtype="FACTOR",
+    )
+    status: StringProperty(name="Status", description="What the add-on did last", default="")
+
+
+CLASSES = (TTS_PlayerSettings, TTS_Shot, TTS_Settings)
+
+
+def settings_request(settings: TTS_Settings) -> dict:
+    """The plain dict the simulation worker turns into MatchSettings."""
+    return {
+        "mode": settings.mode,
+        "points": settings.points,
+        "seed": settings.seed,
+        "rate_hz": settings.rate_hz,
+        "first_server": settings.first_server,
+        "players": [
+            {"kind": p.kind, "handedness": p.handedness, "height_m": round(p.height_m, 4)}
+            for p in (settings.player_0, settings.player_1)
+        ],
+        "shots": [
+            {
+                "skill": s.skill,
+                "target": [s.target[0], s.target[1]],
+                "player": None if s.player == "ANY" else int(s.player),
+            }
+            for s in settings.shots
+        ],
+    }
+
+
+def register_properties() -> None:
+    bpy.types.Scene.tabletennis = PointerProperty(
+        type=TTS_Settings, name="Table Tennis", description="Table Tennis Sim settings"
+    )
+
+
+def unregister_properties() -> None:
+    del bpy.types.Scene.tabletennis

@@ -1,0 +1,162 @@
+"""Run a simulation outside Blender's process: a job that starts this file under Blender's Python.
+
+`import mujoco` inside the Blender GUI fails on some Windows builds (mujoco issue 2966), and a long
+simulation must not freeze the UI, so the GUI runs `simulate` in a child process. The child prints
+`progress <fraction> <text>` lines and `done <path>` or `error <message>`; cancelling terminates it,
+and since recordings are written atomically nothing is half-written. This file never imports bpy.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import queue
+import subprocess
+import sys
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+EXTENSION_ROOT = Path(__file__).resolve().parents[1]
+
+
+def match_settings(request: dict[str, Any]):
+    """A `MatchSettings` from the plain dict the add-on writes (see props.settings_request)."""
+    from sim_backend.settings import MatchSettings, PlayerSpec, Shot
+
+    players = tuple(
+        PlayerSpec(kind=p["kind"], handedness=p["handedness"], height_m=float(p["height_m"]))
+        for p in request["players"]
+    )
+    shots = tuple(
+        Shot(s["skill"], (float(s["target"][0]), float(s["target"][1])), s.get("player"))
+        for s in request.get("shots", [])
+    )
+    return MatchSettings(
+        mode=request["mode"],
+        points=int(request["points"]),
+        n_games=int(request.get("n_games", 1)),
+        seed=int(request["seed"]),
+        players=players,
+        shots=shots,
+        first_server=int(request.get("first_server", 0)),
+        rate_hz=float(request["rate_hz"]),
+    )
+
+
+def simulate_to_file(request: dict[str, Any], out: str | os.PathLike[str], progress=None) -> Path:
+    """Simulate `request` in this process and save the recording at `out` (atomically)."""
+    from sim_backend.match import simulate
+    from sim_backend.recording import save_recording
+
+    recording = simulate(match_settings(request), progress=progress)
+    save_recording(recording, out)
+    return Path(out)
+
+
+def child_environment() -> dict[str, str]:
+    """This process's environment with its module path, so the child finds sim_backend, numpy and mujoco."""
+    env = dict(os.environ)
+    paths = [str(EXTENSION_ROOT), *[p for p in sys.path if p and Path(p).exists()]]
+    env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(paths))
+    return env
+
+
+@dataclass
+class SimulationJob:
+    """A simulation running in a child process; `poll()` drains its progress without blocking."""
+
+    request: dict[str, Any]
+    out: Path
+    process: subprocess.Popen | None = None
+    fraction: float = 0.0
+    text: str = "starting"
+    result: Path | None = None
+    error: str | None = None
+    _lines: queue.Queue = field(default_factory=queue.Queue)
+    _stderr: list[str] = field(default_factory=list)
+
+    def start(self) -> None:
+        self.out.parent.mkdir(parents=True, exist_ok=True)
+        self.process = subprocess.Popen(
+            [sys.executable, "-u", str(Path(__file__)), json.dumps(self.request), str(self.out)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=child_environment(),
+        )
+        threading.Thread(target=self._read, args=(self.process.stdout, self._lines), daemon=True).start()
+        threading.Thread(target=self._drain_stderr, daemon=True).start()
+
+    @staticmethod
+    def _read(stream, lines: queue.Queue) -> None:
+        for line in stream:
+            lines.put(line.rstrip("\n"))
+
+    def _drain_stderr(self) -> None:
+        assert self.process is not None and self.process.stderr is not None
+        for line in self.process.stderr:
+            self._stderr.append(line)
+            del self._stderr[:-40]
+
+    def poll(self) -> bool:
+        """Take in what the child said; True once it has finished (see `result` / `error`)."""
+        while True:
+            try:
+                line = self._lines.get_nowait()
+            except queue.Empty:
+                break
+            kind, _, rest = line.partition(" ")
+            if kind == "progress":
+                value, _, self.text = rest.partition(" ")
+                self.fraction = float(value)
+            elif kind == "done":
+                self.result = Path(rest)
+            elif kind == "error":
+                self.error = rest
+        assert self.process is not None
+        if self.process.poll() is None:
+            return False
+        if not self._lines.empty():
+            return self.poll()
+        if self.result is None and self.error is None:
+            tail = "".join(self._stderr[-10:]).strip()
+            self.error = f"the simulation process exited with code {self.process.returncode}: {tail}"
+        return True
+
+    def wait(self, timeout_s: float | None = None) -> None:
+        """Block until the child ends (tests and background mode only)."""
+        assert self.process is not None
+        self.process.wait(timeout_s)
+        while not self.poll():
+            pass
+
+    def cancel(self) -> None:
+        if self.process is not None and self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(5)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait()
+
+
+def _main(argv: list[str]) -> int:
+    request, out = json.loads(argv[0]), argv[1]
+
+    def progress(fraction: float, text: str) -> bool:
+        print(f"progress {fraction:.4f} {text}", flush=True)
+        return False
+
+    try:
+        path = simulate_to_file(request, out, progress)
+    except Exception as e:  # reported to the add-on, which shows it to the user
+        print(f"error {type(e).__name__}: {e}", flush=True)
+        return 1
+    print(f"done {path}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(_main(sys.argv[1:]))

@@ -1,0 +1,170 @@
+"""Baking: bones, paddles and ball follow the recording's own arrays; contacts land on exact sub-frames.
+
+Reference numbers are the recording's arrays and events and the table's dimensions; Blender's
+evaluated world matrices (after frame_set) are what is compared, never the add-on's intermediate
+results.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import bpy
+import numpy as np
+import pytest
+from mathutils import Quaternion
+
+from tests.addon.helpers import load
+
+TOL_M = 1e-4
+
+
+def _bake(scene, path: Path, fps: int = 60) -> None:
+    scene.render.fps, scene.render.fps_base = fps, 1.0
+    scene.tabletennis.recording_path = str(path)
+    assert bpy.ops.tabletennis.bake() == {"FINISHED"}, scene.tabletennis.status
+
+
+def _goto(scene, rec, t: float) -> float:
+    """Set the scene to recording time t (frame_start 1) and return the frame."""
+    fps = scene.render.fps / scene.render.fps_base
+    frame = 1 + (t - rec.time[0]) * fps
+    scene.frame_set(int(np.floor(frame)), subframe=float(frame - np.floor(frame)))
+    return frame
+
+
+def _contact_times(rec) -> np.ndarray:
+    return np.array([e["t"] for e in rec.events if e["kind"] in ("hit", "bounce", "net", "floor")])
+
+
+def _samples_away_from_contacts(rec, fps: float, step: int) -> list[int]:
+    """Sample indices (every `step`-th) not replaced by a contact key (those are within 0.02 frames)."""
+    contacts = _contact_times(rec)
+    out = []
+    for k in range(0, rec.n_frames, step):
+        if contacts.size == 0 or np.min(np.abs(contacts - rec.time[k])) * fps >= 0.02:
+            out.append(k)
+    return out
+
+
+def _rot(obj_matrix) -> np.ndarray:
+    m = np.array(obj_matrix)[:3, :3]
+    return m / np.linalg.norm(m, axis=0)
+
+
+def test_bones_follow_the_recorded_bodies(scene, humanoid_recording: Path) -> None:
+    rec = load(humanoid_recording)
+    _bake(scene, humanoid_recording)
+    arm = next(o for o in scene.objects if o.type == "ARMATURE")
+    names = rec.meta["players"][0]["body_names"]
+    assert len(names) == 15
+    bone_rot0 = {}
+    for k in [0, *_samples_away_from_contacts(rec, 60, 9)]:
+        _goto(scene, rec, rec.time[k])
+        for b, name in enumerate(names):
+            pb = arm.pose.bones[name]
+            head = np.array(arm.matrix_world @ pb.head)
+            assert np.abs(head - rec.body_pos[0, k, b]).max() < TOL_M, (name, k)
+            # The bone turns exactly as its body does: R_bone(t) R_bone(0)^T = B(t) B(0)^T.
+            bone = _rot(arm.matrix_world @ pb.matrix)
+            body = np.array(Quaternion(rec.body_quat[0, k, b]).to_matrix())
+            if k == 0:
+                bone_rot0[name] = (bone, body)
+            b0_bone, b0_body = bone_rot0[name]
+            assert np.abs(bone @ b0_bone.T - body @ b0_body.T).max() < 1e-4, (name, k)
+
+
+def test_ball_and_paddles_follow_the_recording(scene, rally_recording: Path) -> None:
+    rec = load(rally_recording)
+    _bake(scene, rally_recording)
+    ball = scene.objects["TT Ball"]
+    paddles = [scene.objects[f"TT Paddle {p}"] for p in range(2)]
+    checked = _samples_away_from_contacts(rec, 60, 5)
+    assert len(checked) > rec.n_frames / 6
+    for k in checked:
+        _goto(scene, rec, rec.time[k])
+        assert np.abs(np.array(ball.matrix_world.translation) - rec.ball_pos[k]).max() < TOL_M, k
+        for p, paddle in enumerate(paddles):
+            assert np.abs(np.array(paddle.matrix_world.translation) - rec.paddle_pos[p, k]).max() < TOL_M
+            expected = np.array(Quaternion(rec.paddle_quat[p, k]).to_matrix())
+            assert np.abs(_rot(paddle.matrix_world) - expected).max() < 1e-4
+
+
+@pytest.mark.parametrize("fps", [24, 30, 60])
+def test_ball_touches_table_and_paddle_at_contacts(scene, rally_recording: Path, fps: int) -> None:
+    rec = load(rally_recording)
+    _bake(scene, rally_recording, fps)
+    table = rec.meta["arena"]["table"]["surface_z_m"]
+    radius = rec.meta["arena"]["ball"]["radius_m"]
+    blade = rec.meta["arena"]["paddle"]["blade_half_thickness_m"]
+    ball = scene.objects["TT Ball"]
+    bounces = [e for e in rec.events if e["kind"] == "bounce"]
+    hits = [e for e in rec.events if e["kind"] == "hit"]
+    assert len(bounces) >= 3 and len(hits) >= 3
+    for e in bounces:
+        _goto(scene, rec, e["t"])
+        assert abs(ball.matrix_world.translation.z - (table + radius)) < TOL_M
+        assert np.abs(np.array(ball.matrix_world.translation)[:2] - e["pos"][:2]).max() < TOL_M
+    for e in hits:
+        _goto(scene, rec, e["t"])
+        paddle = scene.objects[f"TT Paddle {e['player']}"]
+        normal = _rot(paddle.matrix_world)[:, 2]
+        gap = np.dot(
+            np.array(ball.matrix_world.translation) - np.array(paddle.matrix_world.translation), normal
+        )
+        # The ball's centre sits one radius plus half a blade off the paddle's face.
+        assert abs(abs(gap) - (radius + blade)) < 2e-4, e
+
+
+def test_one_slotted_action_with_a_slot_per_object(scene, humanoid_recording: Path) -> None:
+    _bake(scene, humanoid_recording)
+    animated = [o for o in scene.objects if o.animation_data and o.animation_data.action]
+    actions = {o.animation_data.action for o in animated}
+    assert len(actions) == 1
+    (action,) = actions
+    slots = {o.animation_data.action_slot for o in animated}
+    assert len(slots) == len(animated) == len(action.slots)
+    assert {"TT Ball", "TT Paddle 0", "TT Paddle 1"} <= {o.name for o in animated}
+    arm = next(o for o in animated if o.type == "ARMATURE")
+    bag = action.layers[0].strips[0].channelbag(arm.animation_data.action_slot)
+    # 15 bones x 4 quaternion channels + the pelvis's location.
+    assert len(bag.fcurves) == 15 * 4 + 3
+
+
+def test_markers_and_score_text(scene, rally_recording: Path) -> None:
+    rec = load(rally_recording)
+    scene.timeline_markers.new("my marker", frame=3)
+    _bake(scene, rally_recording)
+    markers = [m.name for m in scene.timeline_markers]
+    for kind in ("hit", "bounce", "point"):
+        assert sum(n.startswith(kind) for n in markers) == sum(e["kind"] == kind for e in rec.events), kind
+    assert "my marker" in markers
+    points = [e for e in rec.events if e["kind"] == "point"]
+    assert points
+    texts = [o for o in scene.objects if o.type == "FONT"]
+    for i, e in enumerate([None, *points]):
+        t = rec.time[0] + 0.01 if e is None else e["t"] + 0.05
+        _goto(scene, rec, t)
+        shown = [o.data.body for o in texts if not o.hide_render]
+        expected = "0 - 0" if e is None else f"{e['score'][0]} - {e['score'][1]}"
+        assert shown == [expected], (i, shown)
+
+
+def test_rebake_replaces_only_its_own_bake(scene, rally_recording: Path, humanoid_recording: Path) -> None:
+    cube = bpy.data.objects.new("user cube", bpy.data.meshes.new("user mesh"))
+    scene.collection.objects.link(cube)
+    cube.keyframe_insert("location", frame=1)
+    user_action = cube.animation_data.action
+    scene.timeline_markers.new("user marker", frame=5)
+    _bake(scene, rally_recording)
+    n_objects = len(scene.objects)
+    _bake(scene, rally_recording)
+    assert len(scene.objects) == n_objects
+    bakes = [a for a in bpy.data.actions if a.get("tts_bake")]
+    assert len(bakes) == 1
+    _bake(scene, humanoid_recording)  # a different match: a body appears, the score changes
+    assert len([a for a in bpy.data.actions if a.get("tts_bake")]) == 1
+    assert cube.name in scene.objects and cube.animation_data.action == user_action
+    assert user_action.name in bpy.data.actions
+    assert [m.name for m in scene.timeline_markers].count("user marker") == 1
+    assert sum(o.type == "ARMATURE" for o in scene.objects) == 1
