@@ -10,7 +10,6 @@ diversity term. Checkpoints (atomic) and metrics.jsonl as in training.rl.runner;
 from __future__ import annotations
 
 import json
-import os
 import sys
 import time
 from dataclasses import asdict, dataclass, field
@@ -22,6 +21,7 @@ import torch
 from training.envs.imitation import ImitationConfig, ImitationEnv
 from training.imitation.features import FRAME_SIZE, ReferenceTransitions
 from training.motions.clip import MotionClip
+from training.rl.checkpoint import load_checkpoint, save_checkpoint
 from training.rl.config import PPOConfig
 from training.rl.modules import ActorCritic
 from training.rl.normalizer import RunningNormalizer
@@ -115,23 +115,18 @@ class ImitationLearner:
         }
 
     def save(self) -> None:
-        state = {k: m.state_dict() for k, m in self._modules().items()}
-        state |= {"samples": self.samples, "updates": self.updates, "wall_s": self.wall_s}
-        state["generator"] = self.generator.get_state()
-        state["config"] = asdict(self.config)
-        tmp = self.checkpoint_path.with_suffix(".pt.tmp")
-        torch.save(state, tmp)
-        os.replace(tmp, self.checkpoint_path)
+        counters = {"samples": self.samples, "updates": self.updates, "wall_s": self.wall_s}
+        save_checkpoint(self.checkpoint_path, self._modules(), counters, self.generator, asdict(self.config))
 
     def _load(self) -> None:
-        if not self.checkpoint_path.exists():
-            return
-        state = torch.load(self.checkpoint_path, map_location=self.device, weights_only=False)
-        for k, m in self._modules().items():
-            m.load_state_dict(state[k])
-        self.samples, self.updates, self.wall_s = state["samples"], state["updates"], state["wall_s"]
-        self.generator.set_state(state["generator"])
-        self._log(f"resumed at {self.samples} samples (update {self.updates})")
+        counters = load_checkpoint(self.checkpoint_path, self._modules(), self.generator, self.device)
+        if counters is not None:
+            self.samples, self.updates, self.wall_s = (
+                counters["samples"],
+                counters["updates"],
+                counters["wall_s"],
+            )
+            self._log(f"resumed at {self.samples} samples (update {self.updates})")
 
     def _log(self, text: str) -> None:
         if not self.quiet:

@@ -8,7 +8,6 @@ one resumes from it) and `metrics.jsonl` (one line per update: samples, wall-clo
 from __future__ import annotations
 
 import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -16,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from training.rl.checkpoint import load_checkpoint, save_checkpoint
 from training.rl.config import RunConfig
 from training.rl.modules import ActorCritic
 from training.rl.normalizer import RunningNormalizer
@@ -63,32 +63,23 @@ class OnPolicyRunner:
     def checkpoint_path(self) -> Path:
         return self.run_dir / "checkpoint.pt"
 
+    def _modules(self) -> dict:
+        return {"policy": self.policy, "normalizer": self.normalizer, "optimizer": self.ppo.optimizer}
+
     def _load(self) -> None:
-        if not self.checkpoint_path.exists():
-            return
-        state = torch.load(self.checkpoint_path, map_location=self.device, weights_only=False)
-        self.policy.load_state_dict(state["policy"])
-        self.normalizer.load_state_dict(state["normalizer"])
-        self.ppo.optimizer.load_state_dict(state["optimizer"])
-        self.generator.set_state(state["generator"])
-        self.samples, self.updates, self.wall_s = state["samples"], state["updates"], state["wall_s"]
-        self._log(f"resumed from {self.checkpoint_path} at {self.samples} samples, update {self.updates}")
+        counters = load_checkpoint(self.checkpoint_path, self._modules(), self.generator, self.device)
+        if counters is not None:
+            self.samples, self.updates, self.wall_s = (
+                counters["samples"],
+                counters["updates"],
+                counters["wall_s"],
+            )
+            self._log(f"resumed from {self.checkpoint_path} at {self.samples} samples, update {self.updates}")
 
     def save(self) -> None:
-        """Write the checkpoint atomically (a crash mid-write leaves the previous one)."""
-        state = {
-            "policy": self.policy.state_dict(),
-            "normalizer": self.normalizer.state_dict(),
-            "optimizer": self.ppo.optimizer.state_dict(),
-            "generator": self.generator.get_state(),
-            "samples": self.samples,
-            "updates": self.updates,
-            "wall_s": self.wall_s,
-            "config": {"ppo": self.config.ppo.to_dict(), "total_samples": self.config.total_samples},
-        }
-        tmp = self.checkpoint_path.with_suffix(".pt.tmp")
-        torch.save(state, tmp)
-        os.replace(tmp, self.checkpoint_path)
+        counters = {"samples": self.samples, "updates": self.updates, "wall_s": self.wall_s}
+        config = {"ppo": self.config.ppo.to_dict(), "total_samples": self.config.total_samples}
+        save_checkpoint(self.checkpoint_path, self._modules(), counters, self.generator, config)
 
     def _log(self, text: str) -> None:
         if not self.quiet:
