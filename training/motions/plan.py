@@ -23,7 +23,7 @@ PADDLE_POSITION_COST = 12.0
 PADDLE_ORIENTATION_COST = (3.0, 3.0, 0.6)
 # Per-joint-group cost of the posture prior (per radian).
 POSTURE_COST = {
-    "abdomen": 4.0,
+    "abdomen": 12.0,
     "neck": 1.0,
     "playing_arm": 0.04,
     "free_arm": 1.5,
@@ -94,7 +94,8 @@ def ready_frame(pm: PlayerModel) -> ReadyFrame:
     )
 
 
-def _posture_cost(pm: PlayerModel) -> np.ndarray:
+def posture_cost(pm: PlayerModel) -> np.ndarray:
+    """Per-DoF (nv,) cost of the posture prior, from POSTURE_COST by joint group."""
     playing = pm.config.handedness
     cost = np.zeros(pm.model.nv)
     for i, name in enumerate(joint_names(pm.config)):
@@ -156,6 +157,6 @@ def solve_plan(pm: PlayerModel, plan: MotionPlan, generator: dict, name: str = "
     posture[:, ROOT_QPOS:] = plan.posture
     q_init = ready.qpos.copy()
     q_init[:3], q_init[3:7] = plan.pelvis_pos[0], plan.pelvis_quat[0]
-    qpos = solve_clip_ik(pm, targets, posture, _posture_cost(pm), q_init, FPS)
+    qpos = solve_clip_ik(pm, targets, posture, posture_cost(pm), q_init, FPS)
     qpos = smooth_arms(pm, qpos)
     return make_clip(pm, qpos, FPS, plan.skill, plan.contact_frame, plan.foot_contact, generator, name)

@@ -17,8 +17,8 @@ from training.motions.bvh import BvhClip, BvhError
 from training.motions.clip import FOOTWORK, LABELS, ROOT_QPOS, MotionClip
 from training.motions.curves import frame_quat
 from training.motions.ik import FrameTarget, solve_clip_ik
-from training.motions.kinematics import PlayerModel, make_clip, player_model
-from training.motions.plan import FPS, _posture_cost, ready_frame
+from training.motions.kinematics import PlayerModel, forward_kinematics, make_clip, player_model
+from training.motions.plan import FPS, posture_cost, ready_frame
 
 # Source axes: (forward, left, up) as signed BVH axes. CMU and Mixamo are Y-up, facing +Z, +X left.
 AXES = {"x": 0, "y": 1, "z": 2}
@@ -115,8 +115,6 @@ def mapped_positions(bvh: BvhClip, bone_map: BoneMap, pm: PlayerModel) -> np.nda
 
 
 def _ready_body_positions(pm: PlayerModel) -> np.ndarray:
-    from training.motions.kinematics import forward_kinematics
-
     return forward_kinematics(pm, ready_frame(pm).qpos[None])["body_pos"][0]
 
 
@@ -145,7 +143,7 @@ def retarget(
     posture[:, ROOT_QPOS:] = ready_pose(pm.config)
     q_init = ready.qpos.copy()
     q_init[:3] = target[0, 0]
-    qpos = solve_clip_ik(pm, targets, posture, _posture_cost(pm) * 0.05, q_init, FPS)
+    qpos = solve_clip_ik(pm, targets, posture, posture_cost(pm) * 0.05, q_init, FPS)
     feet = [body["right_foot"], body["left_foot"]]
     foot = target[:, feet]
     speed = np.linalg.norm(np.gradient(foot[..., :2], 1.0 / FPS, axis=0), axis=2)

@@ -136,7 +136,10 @@ def plan_stroke(pm: PlayerModel, v: StrokeVariation) -> MotionPlan:
         return keyframes(times, [zero, zero, at_back, at_forward, zero, zero], t)
 
     crouch = np.array([0.0, 0.0, CROUCH_PER_HEIGHT * v.height_offset_m])
-    weight = chain(LEG_TIMING_S, np.add(tp.weight_back_m, crouch), np.add(tp.weight_forward_m, crouch))
+    # A high ball is met rising out of the knees, but the legs load for it all the same.
+    weight = chain(
+        LEG_TIMING_S, np.add(tp.weight_back_m, np.minimum(crouch, 0.0)), np.add(tp.weight_forward_m, crouch)
+    )
     yaw_gain = tp.yaw_per_lateral_rad_per_m * v.lateral_offset_m
     yaw = chain(PELVIS_TIMING_S, tp.pelvis_yaw_rad[0] + yaw_gain, tp.pelvis_yaw_rad[1] + 0.5 * yaw_gain)
     trunk = chain(
