@@ -8,19 +8,28 @@ from __future__ import annotations
 
 import bpy
 
-from . import ops, ops_output, panels, prefs, props
+from . import ops, ops_output, panels, prefs, presets, props
 from .backend import release_sim_backend
 
-CLASSES = (*props.CLASSES, *prefs.CLASSES, *ops.CLASSES, *ops_output.CLASSES, *panels.CLASSES)
+CLASSES = (
+    *props.CLASSES,
+    *prefs.CLASSES,
+    *ops.CLASSES,
+    *ops_output.CLASSES,
+    *presets.CLASSES,
+    *panels.CLASSES,
+)
 
 
 def register() -> None:
     for cls in CLASSES:
         bpy.utils.register_class(cls)
     props.register_properties()
+    presets.register_paths()
 
 
 def unregister() -> None:
+    presets.unregister_paths()
     props.unregister_properties()
     for cls in reversed(CLASSES):
         bpy.utils.unregister_class(cls)

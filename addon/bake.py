@@ -20,6 +20,9 @@ from . import keys, pose_math, rig, scene_parts
 CONTACT_EVENTS = ("hit", "bounce", "net", "floor")
 MARKER_EVENTS = ("serve", "hit", "bounce", "fault", "let", "point", "void")
 MARKERS_PROP = "tts_markers"
+PARTS = ("players", "paddles", "ball", "markers", "score")
+# Blender's frame range (scene.frame_start / frame_end limits, MAXFRAME).
+MIN_FRAME, MAX_FRAME = 0, 1048574
 
 
 @dataclass
@@ -34,7 +37,7 @@ class CharacterTarget:
 
 @dataclass
 class BakeResult:
-    action: bpy.types.Action
+    action: bpy.types.Action | None
     frame_start: int
     frame_end: int
     n_keys: int
@@ -209,6 +212,9 @@ def _builtin_rig(scene: bpy.types.Scene, rec, player: int) -> bpy.types.Object:
         arm["tts_signature"] = signature
         for child in arm.children:
             child[scene_parts.ROLE] = f"rig_{player}_body"
+    info = rec.meta["players"][player]  # who the rig is, for Export Skill Clip
+    arm["tts_handedness"] = info["handedness"]
+    arm["tts_height_m"] = float(info["height_m"])
     return arm
 
 
@@ -277,29 +283,62 @@ def _bake_markers(scene: bpy.types.Scene, rec, to_frame) -> None:
     scene[MARKERS_PROP] = json.dumps(made)
 
 
+def check_frame_range(rec, fps: float, frame_start: int) -> tuple[int, int]:
+    """The bake's first and last frame; ValueError when they fall outside Blender's frame range."""
+    first = int(np.floor(frames_of(rec.time[0], rec.time[0], fps, frame_start)))
+    last = int(np.ceil(frames_of(rec.time[-1], rec.time[0], fps, frame_start)))
+    if first < MIN_FRAME or last > MAX_FRAME:
+        raise ValueError(
+            f"frame range {first}-{last} ({rec.time[-1] - rec.time[0]:.1f} s at {fps:g} fps from frame "
+            f"{frame_start}) is outside Blender's frames {MIN_FRAME}-{MAX_FRAME}: change the start frame"
+        )
+    return first, last
+
+
 def bake(
     scene: bpy.types.Scene,
     rec,
     frame_start: int = 1,
     characters: dict[int, CharacterTarget] | None = None,
     set_frame_range: bool = True,
+    parts: tuple[str, ...] = PARTS,
+    fps: float | None = None,
 ) -> BakeResult:
-    """Bake `rec` into the scene: the add-on's own objects (made when missing) and any user rigs given."""
+    """Bake `rec` into the scene: the add-on's own objects (made when missing) and any user rigs given.
+
+    Only the `parts` named are baked; the others are left as they are (an earlier bake of them stays).
+    `fps` (when given) becomes the scene's frame rate. Nothing changes when the frame range is invalid.
+    """
     t_start = time.perf_counter()
+    unknown = set(parts) - set(PARTS)
+    if unknown:
+        raise ValueError(f"bake: unknown parts {sorted(unknown)}; known: {', '.join(PARTS)}")
     characters = characters or {}
-    fps = scene.render.fps / scene.render.fps_base
+    if fps is not None and not (float(fps).is_integer() and 1 <= fps <= 1000):
+        raise ValueError(f"frame rate {fps:g}: must be a whole number of frames per second, 1 to 1000")
+    if rec.n_frames < 2:
+        raise ValueError("the recording has fewer than 2 samples: nothing to bake")
+    new_fps = fps
+    fps = float(fps) if fps else scene.render.fps / scene.render.fps_base
+    first, last = check_frame_range(rec, fps, frame_start)
+    if new_fps:
+        scene.render.fps, scene.render.fps_base = int(new_fps), 1.0
     t0 = float(rec.time[0])
 
     def to_frame(t):
         return frames_of(t, t0, fps, frame_start)
 
     arena = rec.meta["arena"]
-    ball = scene_parts.ball(scene, float(arena["ball"]["radius_m"]))
-    targets: list[bpy.types.Object] = [ball]
-    paddles = [scene_parts.paddle(scene, p, arena["paddle"]) for p in range(rec.n_players)]
+    ball = scene_parts.ball(scene, float(arena["ball"]["radius_m"])) if "ball" in parts else None
+    targets: list[bpy.types.Object] = [ball] if ball else []
+    paddles = (
+        [scene_parts.paddle(scene, p, arena["paddle"]) for p in range(rec.n_players)]
+        if "paddles" in parts
+        else []
+    )
     targets += paddles
     rigs: dict[int, tuple[bpy.types.Object, dict[str, str], np.ndarray]] = {}
-    for p, info in enumerate(rec.meta["players"]):
+    for p, info in enumerate(rec.meta["players"] if "players" in parts else ()):
         builtin = scene_parts.find(scene, f"rig_{p}")
         target = characters.get(p)
         if info["kind"] != "humanoid" or not info["body_names"] or (target and target.armature):
@@ -320,15 +359,15 @@ def bake(
             facing = rig.zero_pose(rec, p).facing
         rigs[p] = (arm, bone_map, facing)
         targets.append(arm)
-    old_actions = keys.previous_bake_actions(
-        targets + [o for o in scene_parts.owned(scene) if o.get(scene_parts.ROLE, "").startswith("score_")]
-    )
+    scores = [o for o in scene_parts.owned(scene) if o.get(scene_parts.ROLE, "").startswith("score_")]
+    old_actions = keys.previous_bake_actions(targets + (scores if "score" in parts else []))
 
     writer = keys.ActionWriter("TT Bake")
-    bag = writer.bind(ball)
-    t, pos, quat = ball_keys(rec, MIN_KEY_GAP_FRAMES / fps)
-    writer.curves(bag, "location", to_frame(t), pos, group="Ball")
-    writer.curves(bag, "rotation_quaternion", to_frame(t), quat, group="Ball")
+    if ball is not None:
+        bag = writer.bind(ball)
+        t, pos, quat = ball_keys(rec, MIN_KEY_GAP_FRAMES / fps)
+        writer.curves(bag, "location", to_frame(t), pos, group="Ball")
+        writer.curves(bag, "rotation_quaternion", to_frame(t), quat, group="Ball")
     for p, obj in enumerate(paddles):
         bag = writer.bind(obj)
         t, pos, quat = paddle_keys(rec, p, MIN_KEY_GAP_FRAMES / fps)
@@ -345,10 +384,14 @@ def bake(
             writer.curves(bag, f"{path}.rotation_quaternion", frames, quats, group=bone)
             if loc is not None:
                 writer.curves(bag, f"{path}.location", frames, loc, group=bone)
-    _bake_score(scene, writer, rec, to_frame)
-    _bake_markers(scene, rec, to_frame)
+    if "score" in parts:
+        _bake_score(scene, writer, rec, to_frame)
+    if "markers" in parts:
+        _bake_markers(scene, rec, to_frame)
     keys.remove_unused(old_actions)
-    first, last = int(np.floor(frames[0])), int(np.ceil(frames[-1]))
+    if not writer.action.slots:  # only markers baked: no keys, no Action
+        bpy.data.actions.remove(writer.action)
+        writer.action = None
     if set_frame_range:
         scene.frame_start, scene.frame_end = first, last
     scene["tts_fps"] = fps

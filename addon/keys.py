@@ -12,9 +12,9 @@ _INTERPOLATION = {"CONSTANT": 0, "LINEAR": 1, "BEZIER": 2}
 class ActionWriter:
     """Builds one Action (layer + keyframe strip) and binds objects to their own slots in it."""
 
-    def __init__(self, name: str) -> None:
+    def __init__(self, name: str, tag: str = BAKE_TAG) -> None:
         self.action = bpy.data.actions.new(name)
-        self.action[BAKE_TAG] = True
+        self.action[tag] = True
         self.strip = self.action.layers.new("Bake").strips.new(type="KEYFRAME")
         self.n_keys = 0
 

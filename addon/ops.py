@@ -8,7 +8,7 @@ from pathlib import Path
 
 import bpy
 
-from . import bake, cameras, prefs, props, scene_parts, worker
+from . import bake, cameras, prefs, props, scene_parts, shots, worker
 from .backend import ensure_sim_backend, load_recording
 
 
@@ -43,13 +43,30 @@ def character_targets(settings: props.TTS_Settings) -> dict[int, bake.CharacterT
 def bake_file(context: bpy.types.Context, path: Path) -> bake.BakeResult:
     settings = context.scene.tabletennis
     rec = load_recording(path)
-    return bake.bake(
+    parts = tuple(p for p in bake.PARTS if getattr(settings, f"bake_{p}"))
+    if not parts:
+        raise ValueError("nothing to bake: tick at least one of players, paddles, ball, markers, score")
+    result = bake.bake(
         context.scene,
         rec,
         frame_start=settings.frame_start,
-        characters=character_targets(settings),
+        characters=character_targets(settings) if "players" in parts else {},
         set_frame_range=settings.set_frame_range,
+        parts=parts,
+        fps=None if settings.frame_rate == "SCENE" else float(settings.frame_rate),
     )
+    cameras.update_rally_camera(context.scene, rec, settings.frame_start)
+    return result
+
+
+def simulate_problems(settings: props.TTS_Settings) -> list[str]:
+    """What stops a simulation before it starts: unplayable shot targets, strategies not shipped yet."""
+    out = shots.problems(settings)
+    for i, player in enumerate((settings.player_0, settings.player_1)):
+        if player.strategy not in props.AVAILABLE_STRATEGIES:
+            label = dict((k, n) for k, n, _ in props.STRATEGIES)[player.strategy]
+            out.append(f"player {i}: the {label} strategy arrives with the strategy controllers")
+    return out
 
 
 class TABLETENNIS_OT_create_arena(bpy.types.Operator):
@@ -108,6 +125,12 @@ class TABLETENNIS_OT_simulate(bpy.types.Operator):
 
     def execute(self, context):
         settings = context.scene.tabletennis
+        refused = simulate_problems(settings)
+        if refused:
+            settings.status = "Cannot simulate: " + "; ".join(refused)
+            self.report({"ERROR"}, settings.status)
+            return {"CANCELLED"}
+        shots.sync_targets(settings)
         request = props.settings_request(settings)
         out = recording_path(settings)
         # Settings are validated by sim_backend where it runs (MuJoCo is never imported into the GUI).
@@ -178,19 +201,25 @@ class TABLETENNIS_OT_simulate(bpy.types.Operator):
 
 
 class TABLETENNIS_OT_shot_add(bpy.types.Operator):
-    """Add a directed shot to the end of the list"""
+    """Add a directed shot to the end of the list, with a target empty on the table to drag"""
 
     bl_idname = "tabletennis.shot_add"
     bl_label = "Add Shot"
     bl_options = {"REGISTER", "UNDO"}
 
     def execute(self, context):
-        context.scene.tabletennis.shots.add()
+        settings = context.scene.tabletennis
+        shot = settings.shots.add()
+        previous = settings.shots[-2].player if len(settings.shots) > 1 else "1"
+        shot.player = {"0": "1", "1": "0"}.get(previous, "ANY")  # alternate sides as a rally does
+        shot.target = shots.default_target(shot.player)
+        shots.add_target(context.scene, shot)
+        settings.active_shot = len(settings.shots) - 1
         return {"FINISHED"}
 
 
 class TABLETENNIS_OT_shot_remove(bpy.types.Operator):
-    """Remove a directed shot"""
+    """Remove a directed shot and the target empty the add-on made for it"""
 
     bl_idname = "tabletennis.shot_remove"
     bl_label = "Remove Shot"
@@ -199,9 +228,38 @@ class TABLETENNIS_OT_shot_remove(bpy.types.Operator):
     index: bpy.props.IntProperty(name="Index", description="Which shot to remove", default=0, min=0)
 
     def execute(self, context):
-        shots = context.scene.tabletennis.shots
-        if self.index < len(shots):
-            shots.remove(self.index)
+        settings = context.scene.tabletennis
+        if self.index >= len(settings.shots):
+            self.report({"WARNING"}, f"No shot {self.index + 1} to remove")
+            return {"CANCELLED"}
+        target = settings.shots[self.index].target_object
+        settings.shots.remove(self.index)
+        used = any(s.target_object == target for s in settings.shots)
+        if target is not None and target.get(scene_parts.ROLE) == shots.TARGET_ROLE and not used:
+            bpy.data.objects.remove(target)
+        settings.active_shot = min(settings.active_shot, max(len(settings.shots) - 1, 0))
+        return {"FINISHED"}
+
+
+class TABLETENNIS_OT_shot_place_target(bpy.types.Operator):
+    """Make a target empty for a shot whose empty is missing (at the shot's last known target)"""
+
+    bl_idname = "tabletennis.shot_place_target"
+    bl_label = "Place Target"
+    bl_options = {"REGISTER", "UNDO"}
+
+    index: bpy.props.IntProperty(name="Index", description="Which shot gets a target empty", default=0, min=0)
+
+    def execute(self, context):
+        settings = context.scene.tabletennis
+        if self.index >= len(settings.shots):
+            self.report({"WARNING"}, f"No shot {self.index + 1}")
+            return {"CANCELLED"}
+        shot = settings.shots[self.index]
+        if shots.target_in_scene(context.scene, shot):
+            self.report({"INFO"}, f"Shot {self.index + 1} already has its target {shot.target_object.name!r}")
+            return {"CANCELLED"}
+        shots.add_target(context.scene, shot)
         return {"FINISHED"}
 
 
@@ -211,4 +269,5 @@ CLASSES = (
     TABLETENNIS_OT_bake,
     TABLETENNIS_OT_shot_add,
     TABLETENNIS_OT_shot_remove,
+    TABLETENNIS_OT_shot_place_target,
 )

@@ -8,9 +8,9 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from . import cameras
-from .backend import load_recording
-from .ops import recording_path
+from . import cameras, clip_export, clip_writer, prefs, props, rig, scene_parts, worker
+from .backend import ensure_sim_backend, load_recording
+from .ops import character_targets, recording_path
 
 # A skill clip's window around the contact (seconds before, after).
 CLIP_WINDOW_S = (0.6, 0.4)
@@ -51,7 +51,19 @@ class TABLETENNIS_OT_add_camera(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     def execute(self, context):
-        cameras.add_camera_rig(context.scene, context.scene.tabletennis.camera_rig)
+        settings = context.scene.tabletennis
+        rec = None
+        if cameras.RIGS[settings.camera_rig][2] == "rally":
+            path = recording_path(settings)
+            if not path.exists():
+                self.report({"ERROR"}, f"The rally camera follows a recording: {path} does not exist yet")
+                return {"CANCELLED"}
+            try:
+                rec = load_recording(path)
+            except (OSError, ValueError) as e:
+                self.report({"ERROR"}, str(e))
+                return {"CANCELLED"}
+        cameras.add_camera_rig(context.scene, settings.camera_rig, rec, settings.frame_start)
         return {"FINISHED"}
 
 
@@ -177,9 +189,141 @@ class TABLETENNIS_OT_export_clip(bpy.types.Operator):
         return {"FINISHED"}
 
 
+class TABLETENNIS_OT_export_action_clip(bpy.types.Operator):
+    """Turn a player's keyframed action (built-in rig, or your rig through its bone map) into a skill clip"""
+
+    bl_idname = "tabletennis.export_action_clip"
+    bl_label = "Export Skill Clip from Action"
+    bl_options = {"REGISTER"}
+
+    player: bpy.props.EnumProperty(
+        name="Player",
+        description="Whose rig to read: the player's own rig if set, else its built-in character",
+        items=(("0", "Player 0", "Player 0's rig"), ("1", "Player 1", "Player 1's rig")),
+        default="0",
+    )
+    skill: bpy.props.EnumProperty(
+        name="Skill",
+        description="What the clip shows: a stroke (with a contact) or a footwork pattern",
+        items=(
+            *props.SKILLS,
+            *(
+                (f, f.replace("_", " ").capitalize(), f"Footwork: {f.replace('_', ' ')}")
+                for f in clip_writer.FOOTWORK
+            ),
+        ),
+        default="forehand_drive",
+    )
+    contact_frame: bpy.props.FloatProperty(
+        name="Contact frame",
+        description="Scene frame at which the paddle meets the ball (negative: where the paddle is fastest)",
+        default=-1.0,
+    )
+    fps: bpy.props.FloatProperty(
+        name="Clip rate",
+        description="Frames per second of the clip (60 or more)",
+        default=60.0,
+        min=60.0,
+        max=1200.0,
+    )
+    frame_start: bpy.props.IntProperty(
+        name="From frame",
+        description="First scene frame of the clip (negative: the scene's start)",
+        default=-1,
+    )
+    frame_end: bpy.props.IntProperty(
+        name="To frame", description="Last scene frame of the clip (negative: the scene's end)", default=-1
+    )
+    recentre: bpy.props.BoolProperty(
+        name="Recentre",
+        description="Move the clip so its first pelvis position is player 0's ready stance (x = -1.82 m, y = 0)",
+        default=True,
+    )
+    filepath: bpy.props.StringProperty(
+        name="File", description="Clip file to write", subtype="FILE_PATH", default="//stroke.npz"
+    )
+
+    def execute(self, context):
+        scene = context.scene
+        try:
+            request, qpos = self._sample(context)
+            path = Path(bpy.path.abspath(self.filepath))
+            request["name"] = path.stem
+            preferences = prefs.preferences(context)
+            ensure_sim_backend()
+            if bpy.app.background and (preferences is None or preferences.background_in_process):
+                notes = clip_writer.write_clip(request, qpos, path)
+            else:
+                notes = clip_writer.write_clip_in_child(request, qpos, path, worker.child_environment())
+        except (OSError, ValueError) as e:
+            scene.tabletennis.status = f"Clip not written: {e}"
+            self.report({"ERROR"}, scene.tabletennis.status)
+            return {"CANCELLED"}
+        for note in notes:
+            self.report({"WARNING"}, note)
+        scene.tabletennis.status = f"Wrote clip {path} ({len(qpos)} frames)"
+        self.report({"INFO"}, scene.tabletennis.status)
+        return {"FINISHED"}
+
+    def _sample(self, context) -> tuple[dict, np.ndarray]:
+        scene = context.scene
+        settings = scene.tabletennis
+        index = int(self.player)
+        player = (settings.player_0, settings.player_1)[index]
+        target = character_targets(settings).get(index)
+        if target is not None:
+            arm, builtin = target.armature, False
+            bone_map = rig.resolve_bone_map(arm, target.bone_map, target.custom_map)
+            handedness, height = player.handedness, player.height_m
+        else:
+            arm, builtin = scene_parts.find(scene, f"rig_{index}"), True
+            if arm is None:
+                raise ValueError(
+                    f"player {index} has no rig: pick one in Players, or bake the built-in character"
+                )
+            bone_map = dict(rig.BONE_MAPS["BUILTIN"])
+            handedness = arm.get("tts_handedness", player.handedness)
+            height = float(arm.get("tts_height_m", player.height_m))
+        scene_fps = scene.render.fps / scene.render.fps_base
+        start = scene.frame_start if self.frame_start < 0 else self.frame_start
+        end = scene.frame_end if self.frame_end < 0 else self.frame_end
+        if end <= start:
+            raise ValueError(f"frame range {start}-{end}: the clip needs at least two frames")
+        step = scene_fps / self.fps
+        frames = start + step * np.arange(int(np.floor((end - start) / step + 1e-9)) + 1)
+        before = scene.frame_current, scene.frame_subframe
+        try:
+            bone_rot, head = clip_export.sample_pose(scene, arm, bone_map, frames)
+        finally:
+            scene.frame_set(before[0], subframe=before[1])
+        facing = clip_export.rig_facing(arm, builtin, props.FACINGS[player.rest_facing])
+        body_rot = clip_export.body_rotations(arm, bone_map, facing, bone_rot)
+        qpos = clip_export.qpos_from_pose(body_rot, head, handedness)
+        contact = -1 if self.contact_frame < 0 else int(round((self.contact_frame - start) / step))
+        action = arm.animation_data.action if arm.animation_data else None
+        request = {
+            "fps": float(self.fps),
+            "skill": self.skill,
+            "handedness": handedness,
+            "height_m": round(float(height), 4),
+            "joint_names": rig.joint_names(handedness),
+            "contact_frame": contact,
+            "recentre": self.recentre,
+            "source": {
+                "rig": arm.name,
+                "action": action.name if action else None,
+                "bone_map": "BUILTIN" if builtin else target.bone_map,
+                "scene_frames": [float(frames[0]), float(frames[-1])],
+                "scene_fps": scene_fps,
+            },
+        }
+        return request, qpos
+
+
 CLASSES = (
     TABLETENNIS_OT_add_camera,
     TABLETENNIS_OT_render,
     TABLETENNIS_OT_export_usd,
     TABLETENNIS_OT_export_clip,
+    TABLETENNIS_OT_export_action_clip,
 )

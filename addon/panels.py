@@ -1,8 +1,10 @@
-"""Sidebar panels (3D View > N > Table Tennis): players, shots, simulate and bake, cameras and render."""
+"""Sidebar panels (3D View > N > Table Tennis): arena, match, players, shots, simulate and bake, render."""
 
 from __future__ import annotations
 
 import bpy
+
+from . import props, shots
 
 
 class _Panel:
@@ -18,21 +20,31 @@ class TABLETENNIS_PT_main(_Panel, bpy.types.Panel):
         settings = context.scene.tabletennis
         layout = self.layout
         layout.operator("tabletennis.create_arena", icon="MESH_PLANE")
-        col = layout.column(align=True)
+        if 0.0 < settings.progress < 1.0:
+            layout.progress(factor=settings.progress, text="Simulating… Esc cancels")
+        if settings.status:
+            layout.label(text=settings.status)
+
+
+class TABLETENNIS_PT_match(_Panel, bpy.types.Panel):
+    bl_label = "Match"
+    bl_parent_id = "TABLETENNIS_PT_main"
+
+    def draw_header_preset(self, _context):
+        row = self.layout.row(align=True)
+        label = bpy.types.TABLETENNIS_MT_match_presets.bl_label
+        row.menu("TABLETENNIS_MT_match_presets", text=label, icon="PRESET")
+        row.operator("tabletennis.match_preset_add", text="", icon="ADD")
+        row.operator("tabletennis.match_preset_add", text="", icon="REMOVE").remove_active = True
+
+    def draw(self, context):
+        settings = context.scene.tabletennis
+        col = self.layout.column(align=True)
         col.prop(settings, "mode")
         col.prop(settings, "points")
         col.prop(settings, "seed")
         col.prop(settings, "first_server")
         col.prop(settings, "rate_hz")
-        layout.prop(settings, "recording_path")
-        row = layout.row(align=True)
-        row.operator("tabletennis.simulate", icon="PLAY")
-        row.operator("tabletennis.bake", icon="KEYINGSET")
-        layout.prop(settings, "bake_after_simulate")
-        if 0.0 < settings.progress < 1.0:
-            layout.progress(factor=settings.progress, text="Simulating… Esc cancels")
-        if settings.status:
-            layout.label(text=settings.status)
 
 
 class TABLETENNIS_PT_players(_Panel, bpy.types.Panel):
@@ -45,7 +57,22 @@ class TABLETENNIS_PT_players(_Panel, bpy.types.Panel):
             box = self.layout.box()
             box.label(text=f"Player {i} ({'-x' if i == 0 else '+x'} end)")
             box.prop(player, "kind")
-            if player.kind == "humanoid":
+            box.label(text="Strategy")
+            row = box.row(align=True)
+            for key in props.AVAILABLE_STRATEGIES:
+                row.prop_enum(player, "strategy", key)
+            row = box.row(align=True)
+            row.enabled = False  # learned strategies: the tooltip says when they arrive
+            for key, *_ in props.STRATEGIES:
+                if key not in props.AVAILABLE_STRATEGIES:
+                    row.prop_enum(player, "strategy", key)
+            if player.strategy not in props.AVAILABLE_STRATEGIES:
+                box.label(text="Not available yet: arrives with the strategy controllers", icon="ERROR")
+            if player.kind == "floating":
+                col = box.column(align=True)
+                col.prop(player, "normal_noise_rad")
+                col.prop(player, "speed_noise")
+            else:
                 box.prop(player, "handedness")
                 box.prop(player, "height_m")
                 box.prop(player, "rig")
@@ -56,35 +83,70 @@ class TABLETENNIS_PT_players(_Panel, bpy.types.Panel):
                     box.prop(player, "rest_facing")
 
 
+class TABLETENNIS_UL_shots(bpy.types.UIList):
+    """The shot list: who plays, which stroke, and the target empty's x, y (editable here or by dragging)"""
+
+    def draw_item(self, context, layout, _data, shot, _icon, _active, _prop, index=0):
+        row = layout.row(align=True)
+        problem = shots.shot_problem(shot)
+        row.alert = problem is not None
+        row.label(text=f"{index + 1}", icon="ERROR" if problem else "DOT")
+        row.prop(shot, "player", text="")
+        row.prop(shot, "skill", text="")
+        if shots.target_in_scene(context.scene, shot):
+            row.prop(shot.target_object, "location", index=0, text="x")
+            row.prop(shot.target_object, "location", index=1, text="y")
+        else:
+            row.operator(
+                "tabletennis.shot_place_target", text="Place target", icon="EMPTY_AXIS"
+            ).index = index
+
+
 class TABLETENNIS_PT_shots(_Panel, bpy.types.Panel):
-    bl_label = "Directed Shots"
+    bl_label = "Shots"
     bl_parent_id = "TABLETENNIS_PT_main"
     bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):
         settings = context.scene.tabletennis
-        for i, shot in enumerate(settings.shots):
-            row = self.layout.row(align=True)
-            row.prop(shot, "player", text="")
-            row.prop(shot, "skill", text="")
-            row.prop(shot, "target", text="")
-            row.operator("tabletennis.shot_remove", text="", icon="X").index = i
-        self.layout.operator("tabletennis.shot_add", icon="ADD")
+        layout = self.layout
+        row = layout.row()
+        row.template_list("TABLETENNIS_UL_shots", "", settings, "shots", settings, "active_shot", rows=3)
+        col = row.column(align=True)
+        col.operator("tabletennis.shot_add", text="", icon="ADD")
+        col.operator("tabletennis.shot_remove", text="", icon="REMOVE").index = settings.active_shot
+        for line in shots.problems(settings):
+            box = layout.box()
+            box.alert = True
+            box.label(text=line, icon="ERROR")
+        if settings.shots:
+            layout.label(text="Drag the target empties on the table; Simulate reads where they are.")
 
 
 class TABLETENNIS_PT_bake(_Panel, bpy.types.Panel):
-    bl_label = "Bake"
+    bl_label = "Simulate & Bake"
     bl_parent_id = "TABLETENNIS_PT_main"
-    bl_options = {"DEFAULT_CLOSED"}
 
     def draw(self, context):
         settings = context.scene.tabletennis
-        self.layout.prop(settings, "frame_start")
-        self.layout.prop(settings, "set_frame_range")
+        layout = self.layout
+        layout.prop(settings, "recording_path")
+        row = layout.row(align=True)
+        row.operator("tabletennis.simulate", icon="PLAY")
+        row.operator("tabletennis.bake", icon="KEYINGSET")
+        layout.prop(settings, "bake_after_simulate")
+        col = layout.column(align=True)
+        col.prop(settings, "frame_start")
+        col.prop(settings, "frame_rate")
+        col.prop(settings, "set_frame_range")
+        layout.label(text="Bake")
+        grid = layout.grid_flow(columns=3, align=True)
+        for part in ("players", "paddles", "ball", "markers", "score"):
+            grid.prop(settings, f"bake_{part}", toggle=True)
 
 
 class TABLETENNIS_PT_output(_Panel, bpy.types.Panel):
-    bl_label = "Cameras and Output"
+    bl_label = "Render"
     bl_parent_id = "TABLETENNIS_PT_main"
     bl_options = {"DEFAULT_CLOSED"}
 
@@ -104,10 +166,13 @@ class TABLETENNIS_PT_output(_Panel, bpy.types.Panel):
         row.operator("tabletennis.render", text="Render Animation", icon="RENDER_ANIMATION").animation = True
         layout.operator("tabletennis.export_usd", icon="EXPORT")
         layout.operator("tabletennis.export_clip", icon="ARMATURE_DATA")
+        layout.operator("tabletennis.export_action_clip", icon="ACTION")
 
 
 CLASSES = (
+    TABLETENNIS_UL_shots,
     TABLETENNIS_PT_main,
+    TABLETENNIS_PT_match,
     TABLETENNIS_PT_players,
     TABLETENNIS_PT_shots,
     TABLETENNIS_PT_bake,

@@ -24,8 +24,40 @@ SKILLS = (
 FACINGS = {"+X": (1.0, 0.0, 0.0), "-X": (-1.0, 0.0, 0.0), "+Y": (0.0, 1.0, 0.0), "-Y": (0.0, -1.0, 0.0)}
 
 
+STRATEGIES = (
+    ("shots", "Shot list", "Play this player's directed shots in order, then choose targets at random"),
+    (
+        "random",
+        "Random",
+        "Aim every return at a random point of the opponent's half (the shot list is ignored)",
+    ),
+    (
+        "competitive",
+        "Learned competitive",
+        "Not available yet: arrives with the strategy controllers (a learned policy that plays to win)",
+    ),
+    (
+        "cooperative",
+        "Learned cooperative",
+        "Not available yet: arrives with the strategy controllers (a learned policy that keeps rallies going)",
+    ),
+)
+AVAILABLE_STRATEGIES = ("shots", "random")
+FRAME_RATES = (
+    ("SCENE", "Scene's", "Keep the scene's own frame rate"),
+    *(
+        (str(f), f"{f} fps", f"Set the scene to {f} frames per second when baking")
+        for f in (24, 25, 30, 50, 60, 120)
+    ),
+)
+
+
 def _is_armature(_self, obj: bpy.types.Object) -> bool:
     return obj.type == "ARMATURE" and "tts_role" not in obj
+
+
+def _is_empty(_self, obj: bpy.types.Object) -> bool:
+    return obj.type == "EMPTY"
 
 
 class TTS_PlayerSettings(bpy.types.PropertyGroup):
@@ -74,6 +106,11 @@ class TTS_PlayerSettings(bpy.types.PropertyGroup):
                 "Rigify (FK)",
                 "torso, chest, neck, upper_arm_fk.R, ... (the FK controls, never DEF- bones)",
             ),
+            (
+                "MPFB",
+                "MPFB (game engine)",
+                "MPFB / MakeHuman game-engine skeleton: pelvis, spine_01, neck_01, upperarm_r, lowerarm_r, ...",
+            ),
             ("CUSTOM", "Custom", "A JSON text block {body name: bone name}"),
         ),
         default="MIXAMO",
@@ -88,6 +125,31 @@ class TTS_PlayerSettings(bpy.types.PropertyGroup):
         description="The world direction the rig faces in its rest pose",
         items=[(k, k, f"The rig's rest pose faces {k}") for k in FACINGS],
         default="-Y",
+    )
+    strategy: EnumProperty(
+        name="Strategy",
+        description="How this player chooses where to play (learned strategies arrive with the strategy controllers)",
+        items=STRATEGIES,
+        default="shots",
+    )
+    normal_noise_rad: FloatProperty(
+        name="Face wobble",
+        description="Floating paddle: random tilt of the paddle face at each stroke (standard deviation); "
+        "more makes more nets and outs",
+        default=0.03,
+        min=0.0,
+        max=0.2,
+        subtype="ANGLE",
+        unit="ROTATION",
+    )
+    speed_noise: FloatProperty(
+        name="Speed error",
+        description="Floating paddle: random error of the racket speed at each stroke (standard deviation, "
+        "as a fraction of the planned speed)",
+        default=0.02,
+        min=0.0,
+        max=0.5,
+        subtype="FACTOR",
     )
 
 
@@ -113,6 +175,12 @@ class TTS_Shot(bpy.types.PropertyGroup):
         size=2,
         default=(1.0, 0.3),
         unit="LENGTH",
+    )
+    target_object: PointerProperty(
+        name="Target empty",
+        description="The empty marking the landing point; drag it on the table (its x, y are what is simulated)",
+        type=bpy.types.Object,
+        poll=_is_empty,
     )
 
 
@@ -149,6 +217,9 @@ class TTS_Settings(bpy.types.PropertyGroup):
         type=TTS_PlayerSettings, name="Player 1", description="The player at positive x"
     )
     shots: CollectionProperty(type=TTS_Shot, name="Shots", description="Directed shots, played in order")
+    active_shot: IntProperty(
+        name="Active shot", description="The shot selected in the list", default=0, min=0
+    )
     recording_path: StringProperty(
         name="Recording",
         description="The recording (.npz) to bake; Simulate writes it here",
@@ -161,6 +232,21 @@ class TTS_Settings(bpy.types.PropertyGroup):
     set_frame_range: BoolProperty(
         name="Set frame range", description="Fit the scene's frame range to the bake", default=True
     )
+    frame_rate: EnumProperty(
+        name="Frame rate",
+        description="Frames per second of the bake (the scene's frame rate is set to it)",
+        items=FRAME_RATES,
+        default="SCENE",
+    )
+    bake_players: BoolProperty(
+        name="Players", description="Bake the humanoids onto their characters", default=True
+    )
+    bake_paddles: BoolProperty(name="Paddles", description="Bake the paddles", default=True)
+    bake_ball: BoolProperty(name="Ball", description="Bake the ball, with its spin", default=True)
+    bake_markers: BoolProperty(
+        name="Markers", description="Timeline markers at serves, hits, bounces and points", default=True
+    )
+    bake_score: BoolProperty(name="Score", description="The animated score text above the net", default=True)
     bake_after_simulate: BoolProperty(
         name="Bake when done",
         description="Bake the recording as soon as the simulation finishes",
@@ -174,6 +260,11 @@ class TTS_Settings(bpy.types.PropertyGroup):
             ("SIDE", "Side line", "Level with the net, from the -y side"),
             ("BEHIND", "Behind player 0", "At eye height behind player 0, the player's view of the table"),
             ("FOLLOW", "Follow ball", "From the side, tracking the ball"),
+            (
+                "RALLY",
+                "Broadcast, follows rally",
+                "High on the side line, sliding along the table after the ball with damping (keyed from the recording)",
+            ),
         ),
         default="BROADCAST",
     )
@@ -217,8 +308,23 @@ class TTS_Settings(bpy.types.PropertyGroup):
 CLASSES = (TTS_PlayerSettings, TTS_Shot, TTS_Settings)
 
 
+def shot_target_xy(shot: TTS_Shot) -> tuple[float, float]:
+    """Where a shot should land: its empty's x, y (world) when it has one, else the stored target."""
+    obj = shot.target_object
+    if obj is None:
+        return float(shot.target[0]), float(shot.target[1])
+    where = obj.matrix_world.translation if obj.parent is not None else obj.location
+    return float(where[0]), float(where[1])
+
+
+def _sent_shots(settings: TTS_Settings) -> list[TTS_Shot]:
+    """The shots the simulation plays: a player's own with the shot-list strategy, "whoever" ones when both use it."""
+    uses = [p.strategy == "shots" for p in (settings.player_0, settings.player_1)]
+    return [s for s in settings.shots if (all(uses) if s.player == "ANY" else uses[int(s.player)])]
+
+
 def settings_request(settings: TTS_Settings) -> dict:
-    """The plain dict the simulation worker turns into MatchSettings."""
+    """The plain dict the simulation worker turns into MatchSettings (shot targets read off their empties)."""
     return {
         "mode": settings.mode,
         "points": settings.points,
@@ -226,16 +332,22 @@ def settings_request(settings: TTS_Settings) -> dict:
         "rate_hz": settings.rate_hz,
         "first_server": settings.first_server,
         "players": [
-            {"kind": p.kind, "handedness": p.handedness, "height_m": round(p.height_m, 4)}
+            {
+                "kind": p.kind,
+                "handedness": p.handedness,
+                "height_m": round(p.height_m, 4),
+                "normal_noise_rad": round(p.normal_noise_rad, 6),
+                "speed_noise": round(p.speed_noise, 6),
+            }
             for p in (settings.player_0, settings.player_1)
         ],
         "shots": [
             {
                 "skill": s.skill,
-                "target": [s.target[0], s.target[1]],
+                "target": list(shot_target_xy(s)),
                 "player": None if s.player == "ANY" else int(s.player),
             }
-            for s in settings.shots
+            for s in _sent_shots(settings)
         ],
     }
 

@@ -51,6 +51,41 @@ SEGMENT_CHILD: dict[str, str] = {
 }
 # Bodies whose rest direction is never corrected toward a user rig's bone (the spine stays upright).
 UPRIGHT = ("pelvis", "torso")
+# Each segment's direction in its body's frame at the zero pose (docs/bodies.md: the spine's children
+# sit straight above, every limb's straight below).
+SEGMENT_DIR: dict[str, np.ndarray] = {
+    body: np.array([0.0, 0.0, 1.0 if body in UPRIGHT else -1.0]) for body in SEGMENT_CHILD
+}
+# The humanoid's hinges (docs/bodies.md), in qpos order: (body, joint stem, axes turned about, in order).
+# A body with hinges x, y, z turns R_x(a) R_y(b) R_z(c) from its parent; only the playing hand has a wrist.
+_HINGES: tuple[tuple[str, str, str], ...] = (
+    ("torso", "abdomen", "xyz"),
+    ("head", "neck", "xyz"),
+    ("right_upper_arm", "right_shoulder", "xyz"),
+    ("right_lower_arm", "right_elbow", "y"),
+    ("right_hand", "right_wrist", "xyz"),
+    ("left_upper_arm", "left_shoulder", "xyz"),
+    ("left_lower_arm", "left_elbow", "y"),
+    ("left_hand", "left_wrist", "xyz"),
+    ("right_thigh", "right_hip", "xyz"),
+    ("right_shin", "right_knee", "y"),
+    ("right_foot", "right_ankle", "xyz"),
+    ("left_thigh", "left_hip", "xyz"),
+    ("left_shin", "left_knee", "y"),
+    ("left_foot", "left_ankle", "xyz"),
+)
+
+
+def hinges(handedness: str) -> list[tuple[str, str, str]]:
+    """The hinges of a `handedness` player: (body, stem, axes), the other hand's wrist left out."""
+    other = "left" if handedness == "right" else "right"
+    return [h for h in _HINGES if h[0] != f"{other}_hand"]
+
+
+def joint_names(handedness: str) -> list[str]:
+    """The 31 hinge names in qpos order (x, y, z hinges named `<stem>_x` ...; single hinges by their stem)."""
+    return [stem if len(axes) == 1 else f"{stem}_{a}" for _, stem, axes in hinges(handedness) for a in axes]
+
 
 BONE_MAPS: dict[str, dict[str, str]] = {
     "BUILTIN": {name: name for name in BODY_NAMES},
@@ -87,6 +122,24 @@ BONE_MAPS: dict[str, dict[str, str]] = {
         "left_thigh": "thigh_fk.L",
         "left_shin": "shin_fk.L",
         "left_foot": "foot_fk.L",
+    },
+    # MPFB's (MakeHuman's) "game_engine" skeleton; its spine_02/03 and clavicles stay at rest.
+    "MPFB": {
+        "pelvis": "pelvis",
+        "torso": "spine_01",
+        "head": "neck_01",
+        "right_upper_arm": "upperarm_r",
+        "right_lower_arm": "lowerarm_r",
+        "right_hand": "hand_r",
+        "left_upper_arm": "upperarm_l",
+        "left_lower_arm": "lowerarm_l",
+        "left_hand": "hand_l",
+        "right_thigh": "thigh_r",
+        "right_shin": "calf_r",
+        "right_foot": "foot_r",
+        "left_thigh": "thigh_l",
+        "left_shin": "calf_l",
+        "left_foot": "foot_l",
     },
 }
 # Mixamo exports prefix bones with "mixamorig:" or "mixamorig<N>:"; accept either spelling.

@@ -26,7 +26,13 @@ def match_settings(request: dict[str, Any]):
     from sim_backend.settings import MatchSettings, PlayerSpec, Shot
 
     players = tuple(
-        PlayerSpec(kind=p["kind"], handedness=p["handedness"], height_m=float(p["height_m"]))
+        PlayerSpec(
+            kind=p["kind"],
+            handedness=p["handedness"],
+            height_m=float(p["height_m"]),
+            normal_noise_rad=float(p.get("normal_noise_rad", PlayerSpec.normal_noise_rad)),
+            speed_noise=float(p.get("speed_noise", PlayerSpec.speed_noise)),
+        )
         for p in request["players"]
     )
     shots = tuple(

@@ -45,6 +45,8 @@ def main(out: Path) -> int:
     full = scene.frame_start, scene.frame_end
     scene.frame_start, scene.frame_end = max(full[0], first_hit - 30), min(full[1], first_hit + 30)
     scene.render.resolution_x, scene.render.resolution_y = 480, 270
+    s.camera_rig = "RALLY"  # the clip from the broadcast view that follows the rally
+    bpy.ops.tabletennis.add_camera()
     s.render_format = "FFMPEG"
     start = time.perf_counter()
     bpy.ops.tabletennis.render(animation=True)

@@ -49,7 +49,35 @@ _SEGMENTS = {  # mapped bone -> (body, child body) whose recorded positions give
 }
 
 
-def _user_rig(scene) -> bpy.types.Object:
+# The same skeleton named as MPFB's game-engine rig does.
+MPFB_NAMES = {
+    "Hips": "pelvis",
+    "Spine": "spine_01",
+    "Spine1": "spine_02",
+    "Spine2": "spine_03",
+    "Neck": "neck_01",
+    "Head": "head",
+    **{
+        f"{side}{part}": f"{mpfb}_{side[0].lower()}"
+        for side in ("Right", "Left")
+        for part, mpfb in (
+            ("Shoulder", "clavicle"),
+            ("Arm", "upperarm"),
+            ("ForeArm", "lowerarm"),
+            ("Hand", "hand"),
+            ("UpLeg", "thigh"),
+            ("Leg", "calf"),
+            ("Foot", "foot"),
+        )
+    },
+}
+
+
+def bone_name(name: str, naming: str) -> str:
+    return MPFB_NAMES[name] if naming == "MPFB" else f"mixamorig:{name}"
+
+
+def user_rig(scene, naming: str = "MIXAMO") -> bpy.types.Object:
     arm = bpy.data.objects.new("User Rig", bpy.data.armatures.new("User Rig"))
     scene.collection.objects.link(arm)
     arm.location = (0.5, 2.0, 0.0)  # the object's own transform must be compensated
@@ -57,21 +85,22 @@ def _user_rig(scene) -> bpy.types.Object:
     bpy.context.view_layer.objects.active = arm
     bpy.ops.object.mode_set(mode="EDIT")
     for name, (parent, head, tail) in _BONES.items():
-        eb = arm.data.edit_bones.new(f"mixamorig:{name}")
+        eb = arm.data.edit_bones.new(bone_name(name, naming))
         eb.head, eb.tail = head, tail
         if parent:
-            eb.parent = arm.data.edit_bones[f"mixamorig:{parent}"]
+            eb.parent = arm.data.edit_bones[bone_name(parent, naming)]
             eb.use_connect = False
     bpy.ops.object.mode_set(mode="OBJECT")
     return arm
 
 
-def test_user_rig_limbs_point_along_the_recorded_segments(scene, humanoid_recording: Path) -> None:
+@pytest.mark.parametrize("naming", ["MIXAMO", "MPFB"])
+def test_user_rig_limbs_point_along_the_recorded_segments(scene, humanoid_recording: Path, naming) -> None:
     rec = load(humanoid_recording)
-    arm = _user_rig(scene)
+    arm = user_rig(scene, naming)
     s = scene.tabletennis
     s.player_0.rig = arm
-    s.player_0.bone_map = "MIXAMO"
+    s.player_0.bone_map = naming
     s.player_0.rest_facing = "-Y"
     s.recording_path = str(humanoid_recording)
     assert bpy.ops.tabletennis.bake() == {"FINISHED"}, s.status
@@ -83,18 +112,18 @@ def test_user_rig_limbs_point_along_the_recorded_segments(scene, humanoid_record
         frame = 1 + (rec.time[k] - rec.time[0]) * fps
         scene.frame_set(int(frame), subframe=frame - int(frame))
         for bone, (body, child) in _SEGMENTS.items():
-            pb = arm.pose.bones[bone]
+            pb = arm.pose.bones[bone_name(bone.removeprefix("mixamorig:"), naming)]
             d_bone = np.array(arm.matrix_world @ pb.tail - arm.matrix_world @ pb.head)
             d_body = rec.body_pos[0, k, names.index(child)] - rec.body_pos[0, k, names.index(body)]
             d_bone /= np.linalg.norm(d_bone)
             d_body /= np.linalg.norm(d_body)
             assert np.abs(d_bone - d_body).max() < 1e-4, (bone, k, d_bone, d_body)
-        hips = np.array(arm.matrix_world @ arm.pose.bones["mixamorig:Hips"].head)
+        hips = np.array(arm.matrix_world @ arm.pose.bones[bone_name("Hips", naming)].head)
         assert np.abs(hips - rec.body_pos[0, k, names.index("pelvis")]).max() < 1e-4
 
 
 def test_user_rig_keeps_its_own_action_and_reports_missing_bones(scene, humanoid_recording: Path) -> None:
-    arm = _user_rig(scene)
+    arm = user_rig(scene)
     arm.animation_data_create()
     own = bpy.data.actions.new("user walk")
     arm.animation_data.action = own

@@ -1,0 +1,81 @@
+"""Directed shots: each landing target is an Empty on the table's surface that the animator drags.
+
+Simulate reads the empties' current x, y (props.shot_target_xy). A target off the table, too close
+to the net or on the shooter's own half is reported (the rules are sim_backend's Shot.validate);
+nothing is moved or deleted to fix it.
+"""
+
+from __future__ import annotations
+
+import bpy
+
+from . import props, scene_parts
+from .backend import ensure_sim_backend
+
+TARGET_ROLE = "shot_target"
+# sim_backend refuses targets closer than this to the net (|x| < 5 cm).
+NEAR_NET_M = 0.05
+TARGET_SIZE_M = 0.06
+
+
+def _table():
+    ensure_sim_backend()
+    from sim_backend.dimensions import TABLE
+
+    return TABLE
+
+
+def default_target(player: str) -> tuple[float, float]:
+    """A landing point on the opponent's half of whoever plays (player 1 aims at negative x)."""
+    return (-1.0, -0.3) if player == "1" else (1.0, 0.3)
+
+
+def add_target(scene: bpy.types.Scene, shot: props.TTS_Shot) -> bpy.types.Object:
+    """Make the shot's target empty at its stored target, on the table's surface (z locked there)."""
+    empty = bpy.data.objects.new("TT Shot Target", None)
+    empty.empty_display_type = "SPHERE"
+    empty.empty_display_size = TARGET_SIZE_M
+    empty.location = (shot.target[0], shot.target[1], _table().surface_z_m)
+    empty.lock_location[2] = True  # dragging keeps it on the playing surface
+    empty.show_name = True
+    empty[scene_parts.ROLE] = TARGET_ROLE
+    scene_parts.collection(scene, "Shots").objects.link(empty)
+    shot.target_object = empty
+    return empty
+
+
+def target_in_scene(scene: bpy.types.Scene, shot: props.TTS_Shot) -> bool:
+    obj = shot.target_object
+    return obj is not None and scene.objects.get(obj.name) == obj
+
+
+def shot_problem(shot: props.TTS_Shot) -> str | None:
+    """Why the shot's target can't be played, or None."""
+    table = _table()
+    x, y = props.shot_target_xy(shot)
+    where = f"target ({x:.2f}, {y:.2f}) m"
+    if abs(x) > table.half_length_m or abs(y) > table.half_width_m:
+        return f"{where} is off the table (|x| at most {table.half_length_m:.2f}, |y| at most {table.half_width_m:.3f})"
+    if abs(x) < NEAR_NET_M:
+        return f"{where} is on the net line (keep |x| at least {NEAR_NET_M:.2f} m)"
+    if shot.player != "ANY" and (x < 0) == (shot.player == "0"):
+        aim = "positive" if shot.player == "0" else "negative"
+        return f"{where} is on player {shot.player}'s own half: player {shot.player} aims at {aim} x"
+    return None
+
+
+def problems(settings: props.TTS_Settings) -> list[str]:
+    """One line per shot that can't be played, named by its place in the list (1-based)."""
+    out = []
+    for i, shot in enumerate(settings.shots):
+        why = shot_problem(shot)
+        if why:
+            out.append(f"Shot {i + 1}: {why}")
+    return out
+
+
+def sync_targets(settings: props.TTS_Settings) -> None:
+    """Copy each empty's x, y into the stored target (kept if the empty is later deleted)."""
+    for shot in settings.shots:
+        if shot.target_object is not None:
+            shot.target = props.shot_target_xy(shot)

@@ -1,0 +1,225 @@
+"""What the animator sets up before and around a bake: shot targets, strategies, presets, bake choices, cameras.
+
+Reference numbers: the table's dimensions (FACTS: 2.74 x 1.525 m, surface at 0.76 m), the recording's
+own arrays and events, and hand computations of the rally camera's lag.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import bpy
+import numpy as np
+import pytest
+
+from tests.addon.helpers import load
+
+SURFACE_Z_M = 0.76
+
+
+def _targets(scene) -> list:
+    return [o for o in scene.objects if o.type == "EMPTY" and o.get("tts_role") == "shot_target"]
+
+
+def test_shot_targets_are_empties_on_the_table_that_simulate_reads(scene, tmp_path: Path) -> None:
+    s = scene.tabletennis
+    assert bpy.ops.tabletennis.shot_add() == {"FINISHED"}
+    assert bpy.ops.tabletennis.shot_add() == {"FINISHED"}
+    first, second = s.shots
+    assert {o.name for o in _targets(scene)} == {first.target_object.name, second.target_object.name}
+    for shot in s.shots:
+        assert abs(shot.target_object.location.z - SURFACE_Z_M) < 1e-6
+        assert shot.target_object.lock_location[2]
+    first.player, first.skill = "0", "forehand_push"
+    first.target_object.location.xy = (0.9, -0.4)  # the animator drags it
+    s.player_1.strategy = "random"  # player 1's shot is not played
+    s.player_0.normal_noise_rad, s.player_0.speed_noise = 0.05, 0.1
+    s.recording_path = str(tmp_path / "shots.npz")
+    s.points, s.seed, s.bake_after_simulate = 1, 4, False
+    assert bpy.ops.tabletennis.simulate() == {"FINISHED"}, s.status
+    rec = load(tmp_path / "shots.npz")
+    settings = rec.meta["settings"]
+    (sent,) = settings["shots"]  # player 1's shot is not sent: it plays at random
+    assert (sent["skill"], sent["player"]) == ("forehand_push", 0)
+    assert sent["target"] == pytest.approx([0.9, -0.4], abs=1e-6)
+    assert settings["players"][0]["normal_noise_rad"] == pytest.approx(0.05)
+    assert settings["players"][0]["speed_noise"] == pytest.approx(0.1)
+    strokes = [e for e in rec.events if e["kind"] == "hit" and e["player"] == 0 and e["skill"] is not None]
+    assert strokes[0]["skill"] == "forehand_push" and strokes[0]["target"] == pytest.approx(
+        [0.9, -0.4], abs=1e-6
+    )
+    # Removing a shot removes its own empty only.
+    user_empty = bpy.data.objects.new("user empty", None)
+    scene.collection.objects.link(user_empty)
+    assert bpy.ops.tabletennis.shot_remove(index=1) == {"FINISHED"}
+    assert len(s.shots) == 1 and len(_targets(scene)) == 1 and "user empty" in scene.objects
+
+
+@pytest.mark.parametrize(
+    ("player", "xy", "message"),
+    [
+        ("0", (-0.8, 0.2), r"Shot 1: target \(-0.80, 0.20\) m is on player 0's own half"),
+        ("1", (0.5, 0.0), r"Shot 1: target \(0.50, 0.00\) m is on player 1's own half"),
+        ("ANY", (1.5, 0.1), r"Shot 1: target \(1.50, 0.10\) m is off the table"),
+        ("ANY", (0.6, -0.8), r"Shot 1: target \(0.60, -0.80\) m is off the table"),
+    ],
+)
+def test_bad_targets_are_reported_and_nothing_is_touched(scene, tmp_path: Path, player, xy, message) -> None:
+    s = scene.tabletennis
+    bpy.ops.tabletennis.shot_add()
+    shot = s.shots[0]
+    shot.player = player
+    shot.target_object.location.xy = xy
+    s.recording_path = str(tmp_path / "never.npz")
+    with pytest.raises(RuntimeError, match=message):
+        bpy.ops.tabletennis.simulate()
+    assert tuple(shot.target_object.location.xy) == pytest.approx(xy)
+    assert shot.target_object.name in scene.objects
+    assert not (tmp_path / "never.npz").exists()
+
+
+def test_missing_target_empty_can_be_placed_again(scene) -> None:
+    s = scene.tabletennis
+    bpy.ops.tabletennis.shot_add()
+    s.shots[0].target_object.location.xy = (1.1, 0.5)
+    s.shots[0].target = (1.1, 0.5)
+    bpy.data.objects.remove(s.shots[0].target_object)
+    assert s.shots[0].target_object is None
+    assert bpy.ops.tabletennis.shot_place_target(index=0) == {"FINISHED"}
+    assert tuple(s.shots[0].target_object.location) == pytest.approx((1.1, 0.5, SURFACE_Z_M))
+
+
+def test_learned_strategies_are_refused_until_they_ship(scene, tmp_path: Path) -> None:
+    s = scene.tabletennis
+    s.player_1.strategy = "competitive"
+    s.recording_path = str(tmp_path / "never.npz")
+    with pytest.raises(
+        RuntimeError, match="player 1: the Learned competitive strategy arrives with the strategy"
+    ):
+        bpy.ops.tabletennis.simulate()
+    assert (
+        "strategy controllers"
+        in type(s.player_1).bl_rna.properties["strategy"].enum_items["cooperative"].description
+    )
+
+
+def _user_marker_and_objects(scene) -> tuple[set, list]:
+    return {o.name for o in scene.objects}, [(m.name, m.frame) for m in scene.timeline_markers]
+
+
+def test_bake_choices_frame_rate_and_an_invalid_range(scene, rally_recording: Path) -> None:
+    rec = load(rally_recording)
+    s = scene.tabletennis
+    s.recording_path = str(rally_recording)
+    assert bpy.ops.tabletennis.bake() == {"FINISHED"}  # everything, at the scene's 24 fps
+    ball = scene.objects["TT Ball"]
+    first_action = ball.animation_data.action
+    s.frame_rate, s.bake_ball, s.bake_markers, s.bake_score = "30", False, False, False
+    markers = [(m.name, m.frame) for m in scene.timeline_markers]
+    scores = sorted(o.name for o in scene.objects if o.type == "FONT")
+    assert bpy.ops.tabletennis.bake() == {"FINISHED"}, s.status
+    assert (scene.render.fps, scene.render.fps_base) == (30, 1.0)
+    duration = rec.time[-1] - rec.time[0]
+    assert (scene.frame_start, scene.frame_end) == (1, 1 + int(np.ceil(duration * 30 - 1e-9)))
+    # The ball, markers and score keep the earlier bake; the paddles follow the new frame rate.
+    assert ball.animation_data.action == first_action and first_action.name in bpy.data.actions
+    assert [(m.name, m.frame) for m in scene.timeline_markers] == markers
+    assert sorted(o.name for o in scene.objects if o.type == "FONT") == scores
+    paddle = scene.objects["TT Paddle 0"]
+    assert paddle.animation_data.action != first_action
+    k = rec.n_frames // 2
+    frame = 1 + (rec.time[k] - rec.time[0]) * 30
+    scene.frame_set(int(frame), subframe=frame - int(frame))
+    assert np.abs(np.array(paddle.matrix_world.translation) - rec.paddle_pos[0, k]).max() < 1e-4
+    # A start frame that pushes the end past Blender's last frame: reported, nothing changes.
+    before = _user_marker_and_objects(scene), (scene.frame_start, scene.frame_end)
+    s.frame_start = 1048570
+    with pytest.raises(RuntimeError, match="outside Blender's frames 0-1048574"):
+        bpy.ops.tabletennis.bake()
+    assert (_user_marker_and_objects(scene), (scene.frame_start, scene.frame_end)) == before
+    assert "outside Blender's frames" in s.status
+
+
+def _lagged(time_s, x, gain=0.6, half=2.74 / 2, lag_s=0.6) -> np.ndarray:
+    """The rally camera's x by hand: gain x clamped to the table, a first-order lag of lag_s."""
+    out, y = [], None
+    for k in range(len(x)):
+        goal = min(max(gain * x[k], -half), half)
+        y = goal if y is None else y + (1 - np.exp(-(time_s[k] - time_s[k - 1]) / lag_s)) * (goal - y)
+        out.append(y)
+    return np.array(out)
+
+
+def test_rally_camera_follows_the_ball_with_damping(scene, rally_recording: Path) -> None:
+    rec = load(rally_recording)
+    s = scene.tabletennis
+    s.camera_rig, s.recording_path = "RALLY", str(tmp := rally_recording)
+    assert tmp.exists()
+    scene.render.fps = 30
+    assert bpy.ops.tabletennis.bake() == {"FINISHED"}
+    assert bpy.ops.tabletennis.add_camera() == {"FINISHED"}
+    cam = scene.camera
+    assert cam.name == "TT Rally Camera"
+    expected = _lagged(rec.time, rec.ball_pos[:, 0])
+    cam_x = []
+    for frame in range(scene.frame_start, scene.frame_end, 7):
+        scene.frame_set(frame)
+        t = rec.time[0] + (frame - 1) / 30
+        want = np.interp(t, rec.time, expected)
+        assert abs(cam.matrix_world.translation.x - want) < 1e-4, frame
+        target = cam.constraints[0].target
+        assert abs(target.matrix_world.translation.x - want) < 1e-4
+        view = -np.array(cam.matrix_world)[:3, 2]
+        to_target = np.array(target.matrix_world.translation - cam.matrix_world.translation)
+        assert np.dot(view, to_target / np.linalg.norm(to_target)) > 0.999
+        cam_x.append(cam.matrix_world.translation.x)
+    assert np.ptp(cam_x) > 0.2  # it moves with the rally
+    # Keys in one Action of its own, one key per frame; a re-bake re-keys it without leaving old ones.
+    assert len(cam.animation_data.action.slots) == 2
+    assert bpy.ops.tabletennis.bake() == {"FINISHED"}
+    assert sum(a.get("tts_camera", False) for a in bpy.data.actions) == 1
+
+
+def test_rally_camera_needs_a_recording(scene, tmp_path: Path) -> None:
+    s = scene.tabletennis
+    s.camera_rig, s.recording_path = "RALLY", str(tmp_path / "none.npz")
+    with pytest.raises(RuntimeError, match="follows a recording"):
+        bpy.ops.tabletennis.add_camera()
+
+
+def test_match_presets_ship_save_load_and_report_broken_ones(scene, installed: Path, tmp_path: Path) -> None:
+    menu = "TABLETENNIS_MT_match_presets"
+    paths = bpy.utils.preset_paths("tabletennis/match")
+    shipped = installed / "presets" / "tabletennis" / "match"
+    assert str(shipped) in paths
+    s = scene.tabletennis
+    assert bpy.ops.script.execute_preset(
+        filepath=str(shipped / "Humanoid_vs_paddle.py"), menu_idname=menu
+    ) == {"FINISHED"}
+    assert (s.mode, s.points, s.first_server, s.player_0.kind, s.player_0.height_m) == (
+        "match",
+        3,
+        1,
+        "humanoid",
+        pytest.approx(1.8),
+    )
+    s.mode, s.points, s.seed, s.player_1.speed_noise = "rally", 7, 42, 0.25
+    assert bpy.ops.tabletennis.match_preset_add(name="My drill") == {"FINISHED"}
+    (saved,) = [
+        Path(p) / "My_drill.py"
+        for p in bpy.utils.preset_paths("tabletennis/match")
+        if (Path(p) / "My_drill.py").exists()
+    ]
+    assert not saved.is_relative_to(installed)  # the user's own presets live in the user folder
+    s.mode, s.points, s.seed, s.player_1.speed_noise = "match", 1, 0, 0.0
+    bpy.ops.script.execute_preset(filepath=str(saved), menu_idname=menu)
+    assert (s.mode, s.points, s.seed, s.player_1.speed_noise) == ("rally", 7, 42, pytest.approx(0.25))
+    broken = saved.with_name("Broken.py")
+    broken.write_text("import bpy\nsettings = bpy.context.scene.tabletennis\nsettings.points = 'many'\n")
+    with pytest.raises(RuntimeError, match="Failed to execute the preset"):
+        bpy.ops.script.execute_preset(filepath=str(broken), menu_idname=menu)
+    with pytest.raises(RuntimeError, match="Failed to execute the preset"):
+        bpy.ops.script.execute_preset(filepath=str(tmp_path / "gone.py"), menu_idname=menu)
+    assert s.points == 7
+    broken.unlink()
+    saved.unlink()
