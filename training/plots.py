@@ -30,7 +30,13 @@ def load_metrics(run_dir: Path) -> list[dict]:
 def plot_runs(run_dirs: list[Path], out: Path, metrics: list[str] | None = None) -> Path:
     runs = {d.name: load_metrics(d) for d in run_dirs}
     names = metrics or sorted(
-        {k for rows in runs.values() for r in rows for k, v in r.items() if k not in SKIP and isinstance(v, int | float)}
+        {
+            k
+            for rows in runs.values()
+            for r in rows
+            for k, v in r.items()
+            if k not in SKIP and isinstance(v, int | float)
+        }
     )
     cols = min(3, len(names))
     rows = (len(names) + cols - 1) // cols
