@@ -1,4 +1,5 @@
-"""Baking a Recording: ball, paddles, characters, score text and markers, as one slotted Action.
+"""Baking a Recording: ball, paddles, characters, score text and markers, as one slotted Action
+(an Action per object before Blender 4.4).
 
 Recording time t maps to frame `frame_start + (t - time[0]) * fps`. Every recording sample gets a
 key (sub-frame keys where rate_hz is not the scene's fps), and the ball and paddles also get keys at
@@ -389,9 +390,7 @@ def bake(
     if "markers" in parts:
         _bake_markers(scene, rec, to_frame)
     keys.remove_unused(old_actions)
-    if not writer.action.slots:  # only markers baked: no keys, no Action
-        bpy.data.actions.remove(writer.action)
-        writer.action = None
+    writer.discard_if_empty()  # only markers baked: no keys, no Action
     if set_frame_range:
         scene.frame_start, scene.frame_end = first, last
     scene["tts_fps"] = fps

@@ -1,4 +1,8 @@
-"""Writing an Action: one slotted Action per bake, a slot per object, keyframes written in bulk."""
+"""Writing an Action: one slotted Action per bake, a slot per object, keyframes written in bulk.
+
+Slotted Actions arrived in Blender 4.4. On 4.2 and 4.3 (no `Action.slots`) the same writer makes one
+legacy Action per object instead (F-curves straight on the Action); everything else is the same.
+"""
 
 from __future__ import annotations
 
@@ -7,24 +11,51 @@ import numpy as np
 
 BAKE_TAG = "tts_bake"
 _INTERPOLATION = {"CONSTANT": 0, "LINEAR": 1, "BEZIER": 2}
+SLOTTED = bpy.app.version >= (4, 4, 0)  # slotted Actions; RNA properties are not class attributes
 
 
 class ActionWriter:
-    """Builds one Action (layer + keyframe strip) and binds objects to their own slots in it."""
+    """Builds one Action (layer + keyframe strip) and binds objects to their own slots in it.
+
+    Without slotted Actions (Blender < 4.4) each bound object gets an Action of its own.
+    """
 
     def __init__(self, name: str, tag: str = BAKE_TAG) -> None:
-        self.action = bpy.data.actions.new(name)
-        self.action[tag] = True
-        self.strip = self.action.layers.new("Bake").strips.new(type="KEYFRAME")
+        self.name, self.tag = name, tag
+        self.actions: list[bpy.types.Action] = []
         self.n_keys = 0
+        if SLOTTED:
+            self.strip = self._new_action(name).layers.new("Bake").strips.new(type="KEYFRAME")
+
+    def _new_action(self, name: str) -> bpy.types.Action:
+        action = bpy.data.actions.new(name)
+        action[self.tag] = True
+        self.actions.append(action)
+        return action
+
+    @property
+    def action(self) -> bpy.types.Action | None:
+        """The bake's Action (slotted), or the first object's (legacy); None when nothing was keyed."""
+        return self.actions[0] if self.actions else None
 
     def bind(self, obj: bpy.types.Object):
-        """Give `obj` a slot in this Action and assign both; returns the slot's channelbag."""
-        slot = self.action.slots.new(id_type="OBJECT", name=obj.name)
+        """Give `obj` a slot in this Action and assign both; returns what holds its F-curves.
+
+        That is the slot's channelbag, or (legacy) the object's own new Action.
+        """
         anim = obj.animation_data or obj.animation_data_create()
+        if not SLOTTED:
+            anim.action = self._new_action(f"{self.name} {obj.name}")
+            return anim.action
+        slot = self.action.slots.new(id_type="OBJECT", name=obj.name)
         anim.action = self.action
         anim.action_slot = slot
         return self.strip.channelbag(slot, ensure=True)
+
+    def discard_if_empty(self) -> None:
+        """Remove the Action when no object was bound (only markers baked)."""
+        if SLOTTED and not self.action.slots:
+            bpy.data.actions.remove(self.actions.pop())
 
     def curves(
         self,
@@ -42,7 +73,10 @@ class ActionWriter:
         co[:, 0] = frames
         interp = np.full(n, _INTERPOLATION[interpolation], dtype=np.int32)
         for index in range(values.shape[1]):
-            fc = channelbag.fcurves.new(data_path, index=index, group_name=group or "")
+            if SLOTTED:
+                fc = channelbag.fcurves.new(data_path, index=index, group_name=group or "")
+            else:
+                fc = channelbag.fcurves.new(data_path, index=index, action_group=group or "")
             points = fc.keyframe_points
             points.add(n)
             co[:, 1] = values[:, index]

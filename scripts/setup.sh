@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Creates .venv at the repo root when missing and installs the project with its test extras.
-# With --bpy (or --bpy311 / --bpy313) also the Blender environments the add-on is tested under:
-# .venv-bpy311 (Python 3.11 + bpy 5.0.x) and .venv-bpy313 (Python 3.13 + bpy 5.3.x).
+# With --bpy (or --bpy42 / --bpy311 / --bpy313) also the Blender environments the add-on is tested under:
+# .venv-bpy42 (Python 3.11 + bpy 4.2.x LTS), .venv-bpy311 (Python 3.11 + bpy 5.0.x) and
+# .venv-bpy313 (Python 3.13 + bpy 5.3.x).
 # Re-running is cheap: each install is skipped while what it installs is unchanged.
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -24,6 +25,7 @@ if [ ! -f "$stamp" ]; then
   touch "$stamp"
 fi
 
+BPY42_SPEC="bpy==4.2.23 numpy<2"  # the 4.2 wheel does not pin numpy; it is built against numpy 1
 BPY311_SPEC="bpy==5.0.1"
 BPY313_SPEC="bpy==5.3.0"
 
@@ -56,7 +58,8 @@ bpy_venv() {  # bpy_venv DIR PYTHON_VERSION BPY_SPEC
     "$interpreter" -m venv "$dir"
   fi
   echo "installing $spec and pytest into $dir (log: $dir/install.log)"
-  if ! "$dir/bin/python" -m pip install "$spec" "pytest>=8" >"$dir/install.log" 2>&1; then
+  # shellcheck disable=SC2086  # a spec may name several requirements
+  if ! "$dir/bin/python" -m pip install $spec "pytest>=8" >"$dir/install.log" 2>&1; then
     tail -n 30 "$dir/install.log"
     echo "install failed; see $dir/install.log" >&2
     exit 1
@@ -67,9 +70,14 @@ bpy_venv() {  # bpy_venv DIR PYTHON_VERSION BPY_SPEC
 
 for arg in "$@"; do
   case "$arg" in
-    --bpy) bpy_venv .venv-bpy311 3.11 "$BPY311_SPEC"; bpy_venv .venv-bpy313 3.13 "$BPY313_SPEC" ;;
+    --bpy)
+      bpy_venv .venv-bpy42 3.11 "$BPY42_SPEC"
+      bpy_venv .venv-bpy311 3.11 "$BPY311_SPEC"
+      bpy_venv .venv-bpy313 3.13 "$BPY313_SPEC"
+      ;;
+    --bpy42) bpy_venv .venv-bpy42 3.11 "$BPY42_SPEC" ;;
     --bpy311) bpy_venv .venv-bpy311 3.11 "$BPY311_SPEC" ;;
     --bpy313) bpy_venv .venv-bpy313 3.13 "$BPY313_SPEC" ;;
-    *) echo "setup.sh: unknown option $arg (known: --bpy, --bpy311, --bpy313)" >&2; exit 2 ;;
+    *) echo "setup.sh: unknown option $arg (known: --bpy, --bpy42, --bpy311, --bpy313)" >&2; exit 2 ;;
   esac
 done

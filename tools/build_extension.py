@@ -4,7 +4,7 @@
     .venv/bin/python tools/build_extension.py --platforms linux-x64
 
 MuJoCo and its dependencies (not numpy, which Blender ships) are downloaded once per platform and
-Python version (cp311 for Blender 4.4-5.0, cp313 for 5.1+) into dist/wheel-cache/, then a staged copy
+Python version (cp311 for Blender 4.2-5.0, cp313 for 5.1+) into dist/wheel-cache/, then a staged copy
 of the extension source gets a manifest listing them, and Blender's own tooling (`blender_ext.py`,
 found inside a bpy wheel) validates it and builds one zip per platform.
 """

@@ -1,10 +1,11 @@
-"""Fixtures for the add-on tests, which run under the bpy wheel (.venv-bpy311 and .venv-bpy313).
+"""Fixtures for the add-on tests, which run under the bpy wheel (.venv-bpy42, .venv-bpy311 and
+.venv-bpy313: Blender 4.2, 5.0 and 5.3).
 
 The session builds the extension zip with tools/build_extension.py and installs it with Blender's
 own `extensions.package_install_files` into a throwaway user folder, as a user would; MuJoCo then
 comes from the wheels the extension bundles. Each test starts from an empty file.
 Under an interpreter without bpy (the main .venv) this folder is not collected: scripts/test.sh runs
-it under both bpy environments.
+it under each bpy environment.
 """
 
 from __future__ import annotations

@@ -175,9 +175,13 @@ def test_rally_camera_follows_the_ball_with_damping(scene, rally_recording: Path
         cam_x.append(cam.matrix_world.translation.x)
     assert np.ptp(cam_x) > 0.2  # it moves with the rally
     # Keys in one Action of its own, one key per frame; a re-bake re-keys it without leaving old ones.
-    assert len(cam.animation_data.action.slots) == 2
+    # (Before Blender 4.4, without slotted Actions: an Action each for the camera and its target.)
+    if bpy.app.version >= (4, 4, 0):
+        assert len(cam.animation_data.action.slots) == 2
+    n_actions = 1 if bpy.app.version >= (4, 4, 0) else 2
+    assert all(o.animation_data.action.get("tts_camera") for o in (cam, target))
     assert bpy.ops.tabletennis.bake() == {"FINISHED"}
-    assert sum(a.get("tts_camera", False) for a in bpy.data.actions) == 1
+    assert sum(a.get("tts_camera", False) for a in bpy.data.actions) == n_actions
 
 
 def test_rally_camera_needs_a_recording(scene, tmp_path: Path) -> None:

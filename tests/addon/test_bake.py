@@ -17,6 +17,7 @@ from mathutils import Quaternion
 from tests.addon.helpers import load
 
 TOL_M = 1e-4
+SLOTTED = bpy.app.version >= (4, 4, 0)  # slotted Actions; before, the bake writes an Action per object
 
 
 def _bake(scene, path: Path, fps: int = 60) -> None:
@@ -116,19 +117,31 @@ def test_ball_touches_table_and_paddle_at_contacts(scene, rally_recording: Path,
         assert abs(abs(gap) - (radius + blade)) < 2e-4, e
 
 
-def test_one_slotted_action_with_a_slot_per_object(scene, humanoid_recording: Path) -> None:
+def _bake_actions_in_use(scene) -> set:
+    """The bake's Actions: every one in the file is assigned, one in all (slotted) or one per object."""
+    bakes = {a for a in bpy.data.actions if a.get("tts_bake")}
+    used = [o.animation_data.action for o in scene.objects if o.animation_data and o.animation_data.action]
+    used = [a for a in used if a.get("tts_bake")]
+    assert bakes == set(used)
+    assert len(bakes) == (1 if SLOTTED else len(used))
+    return bakes
+
+
+def test_one_action_with_a_slot_per_object(scene, humanoid_recording: Path) -> None:
     _bake(scene, humanoid_recording)
     animated = [o for o in scene.objects if o.animation_data and o.animation_data.action]
-    actions = {o.animation_data.action for o in animated}
-    assert len(actions) == 1
-    (action,) = actions
-    slots = {o.animation_data.action_slot for o in animated}
-    assert len(slots) == len(animated) == len(action.slots)
     assert {"TT Ball", "TT Paddle 0", "TT Paddle 1"} <= {o.name for o in animated}
+    assert _bake_actions_in_use(scene) == {o.animation_data.action for o in animated}
     arm = next(o for o in animated if o.type == "ARMATURE")
-    bag = action.layers[0].strips[0].channelbag(arm.animation_data.action_slot)
+    if SLOTTED:
+        (action,) = {o.animation_data.action for o in animated}
+        slots = {o.animation_data.action_slot for o in animated}
+        assert len(slots) == len(animated) == len(action.slots)
+        fcurves = action.layers[0].strips[0].channelbag(arm.animation_data.action_slot).fcurves
+    else:  # Blender 4.2 / 4.3: an Action of its own per object
+        fcurves = arm.animation_data.action.fcurves
     # 15 bones x 4 quaternion channels + the pelvis's location.
-    assert len(bag.fcurves) == 15 * 4 + 3
+    assert len(fcurves) == 15 * 4 + 3
 
 
 def test_markers_and_score_text(scene, rally_recording: Path) -> None:
@@ -157,13 +170,12 @@ def test_rebake_replaces_only_its_own_bake(scene, rally_recording: Path, humanoi
     user_action = cube.animation_data.action
     scene.timeline_markers.new("user marker", frame=5)
     _bake(scene, rally_recording)
-    n_objects = len(scene.objects)
+    n_objects, n_actions = len(scene.objects), len(_bake_actions_in_use(scene))
     _bake(scene, rally_recording)
     assert len(scene.objects) == n_objects
-    bakes = [a for a in bpy.data.actions if a.get("tts_bake")]
-    assert len(bakes) == 1
+    assert len(_bake_actions_in_use(scene)) == n_actions
     _bake(scene, humanoid_recording)  # a different match: a body appears, the score changes
-    assert len([a for a in bpy.data.actions if a.get("tts_bake")]) == 1
+    _bake_actions_in_use(scene)
     assert cube.name in scene.objects and cube.animation_data.action == user_action
     assert user_action.name in bpy.data.actions
     assert [m.name for m in scene.timeline_markers].count("user marker") == 1
