@@ -53,7 +53,24 @@ def smoke(samples: int, out: Path, n_envs: int = 32, seed: int = 0, quiet: bool 
     }
 
 
-def imitate(skill: str, samples: int, out: Path, n_envs: int, seed: int, motions: Path) -> dict:
+def _overrides(pairs: list[str], config):
+    """`key=value` settings on top of a config dataclass; values parsed as JSON (numbers, lists)."""
+    from dataclasses import fields, replace
+
+    names = {f.name for f in fields(config)}
+    changes = {}
+    for pair in pairs:
+        key, _, value = pair.partition("=")
+        if key not in names:
+            raise SystemExit(f"error: --set {key}: unknown setting; known: {', '.join(sorted(names))}")
+        parsed = json.loads(value)
+        changes[key] = tuple(parsed) if isinstance(parsed, list) else parsed
+    return replace(config, **changes)
+
+
+def imitate(
+    skill: str, samples: int, out: Path, n_envs: int, seed: int, motions: Path, overrides: list[str] = ()
+) -> dict:
     """Train the latent-conditioned imitation policy of `skill` ("universal": every skill's clips)."""
     from sim_backend.bundle import Segment, Spec
     from training.envs.imitation import ACTION_SPEC
@@ -66,7 +83,9 @@ def imitate(skill: str, samples: int, out: Path, n_envs: int, seed: int, motions
     if not paths:
         raise SystemExit(f"error: no clips matching {pattern!r} in {motions}")
     clips = [load_clip(p) for p in paths]
-    config = ImitationLearnerConfig(n_envs=n_envs, total_samples=samples, seed=seed)
+    config = _overrides(
+        list(overrides), ImitationLearnerConfig(n_envs=n_envs, total_samples=samples, seed=seed)
+    )
     learner = ImitationLearner(clips, config, out)
     history = learner.train()
     obs_spec = Spec((*IMITATION_OBS.segments, Segment("latent", config.latent_size)))
@@ -120,6 +139,9 @@ def main() -> None:
     im.add_argument("--envs", type=int, default=64)
     im.add_argument("--seed", type=int, default=0)
     im.add_argument("--motions", default="presets/motions")
+    im.add_argument(
+        "--set", nargs="*", default=[], metavar="KEY=VALUE", help="ImitationLearnerConfig settings"
+    )
     s = sub.add_parser("smoke", help="PPO on the floating-reach task; shows that learning happens")
     s.add_argument("--samples", type=int, default=60_000)
     s.add_argument("--out", default="runs/smoke")
@@ -131,7 +153,15 @@ def main() -> None:
     elif args.command == "imitate":
         print(
             json.dumps(
-                imitate(args.skill, args.samples, Path(args.out), args.envs, args.seed, Path(args.motions))
+                imitate(
+                    args.skill,
+                    args.samples,
+                    Path(args.out),
+                    args.envs,
+                    args.seed,
+                    Path(args.motions),
+                    args.set,
+                )
             )
         )
 
