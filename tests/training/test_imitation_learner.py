@@ -56,3 +56,15 @@ def test_learner_trains_resumes_and_exports(tmp_path):
         )
         expected = more.policy.actor(x).double().numpy()
     assert np.max(np.abs(bundle.act(np.concatenate([obs, z], 1)) - expected)) < 1e-5
+
+
+def test_command_line_settings_override_the_config():
+    import pytest
+
+    from training.__main__ import _overrides
+
+    cfg = _overrides(["style_lr=2e-5", "style_hidden=[64, 32]"], ImitationLearnerConfig())
+    assert cfg.style_lr == 2e-5 and cfg.style_hidden == (64, 32)
+    assert cfg.encoder_weight == ImitationLearnerConfig().encoder_weight  # untouched
+    with pytest.raises(SystemExit, match="unknown setting"):
+        _overrides(["bogus=1"], ImitationLearnerConfig())
