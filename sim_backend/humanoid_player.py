@@ -11,8 +11,7 @@ from collections.abc import Sequence
 import mujoco
 import numpy as np
 
-from sim_backend.body_world import READY_KEY, build_body_world
-from sim_backend.envs.body_batch import mat_to_quat
+from sim_backend.body_world import PADDLE_SENSOR_WIDTH, READY_KEY, build_body_world
 from sim_backend.flight import BallState
 from sim_backend.floating_player import PaddleCommand
 from sim_backend.humanoid import BODY_NAMES, PlayerConfig, joint_names
@@ -38,20 +37,17 @@ class BodyGroup:
         mujoco.mj_step(self.model, self.data)
         if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
             self.diverged = True
-        mujoco.mj_fwdPosition(self.model, self.data)  # site poses of the new state, for the paddles
+        # The paddle sensors of the new state (mj_step leaves them describing the previous one).
+        mujoco.mj_fwdPosition(self.model, self.data)
+        mujoco.mj_sensorPos(self.model, self.data)
         mujoco.mj_fwdVelocity(self.model, self.data)
+        mujoco.mj_sensorVel(self.model, self.data)
 
     def paddle(self, side: int) -> PaddleCommand:
-        """Pose and velocity of the paddle in the hand of the player on `side`."""
-        p = self.world.players[self.index_of_side[side]]
-        site = p.paddle_site_id
-        body = self.model.site_bodyid[site]
-        vel = np.zeros(6)
-        mujoco.mj_objectVelocity(self.model, self.data, mujoco.mjtObj.mjOBJ_SITE, site, vel, 0)
-        pos = self.data.site_xpos[site]
-        quat = mat_to_quat(self.data.site_xmat[site])
-        del body
-        return PaddleCommand(tuple(pos), tuple(quat), tuple(vel[3:6]), tuple(vel[0:3]))
+        """Pose and velocity of the paddle in the hand of the player on `side` (the body world's paddle sensors)."""
+        i = self.index_of_side[side] * PADDLE_SENSOR_WIDTH
+        d = self.data.sensordata[i : i + PADDLE_SENSOR_WIDTH]
+        return PaddleCommand(tuple(d[0:3]), tuple(d[3:7]), tuple(d[7:10]), tuple(d[10:13]))
 
     def body_poses(self, side: int) -> tuple[np.ndarray, np.ndarray]:
         p = self.world.players[self.index_of_side[side]]
