@@ -15,6 +15,7 @@ from sim_backend.ball_world import BallPhysics
 from sim_backend.flight import BallState
 from sim_backend.floating_player import FloatingPaddlePlayer, PaddleCommand
 from sim_backend.humanoid import PlayerConfig
+from sim_backend.humanoid_player import BodyGroup, HumanoidRuntime
 from sim_backend.planner import RacketPlanner
 from sim_backend.recording import PlayerInfo
 from sim_backend.settings import PlayerSpec
@@ -98,8 +99,6 @@ def make_players(
 
     Each floating player draws its imprecision from its own stream of `rng`.
     """
-    from sim_backend.humanoid_player import BodyGroup, HumanoidRuntime
-
     humanoid_sides = [i for i, spec in enumerate(specs) if spec.kind == "humanoid"]
     group = None
     if humanoid_sides:
