@@ -66,6 +66,10 @@ def simulate_problems(settings: props.TTS_Settings) -> list[str]:
         if player.strategy not in props.AVAILABLE_STRATEGIES:
             label = dict((k, n) for k, n, _ in props.STRATEGIES)[player.strategy]
             out.append(f"player {i}: the {label} strategy arrives with the strategy controllers")
+        try:
+            props.player_controller(i, player)
+        except ValueError as e:
+            out.append(str(e))
     return out
 
 

@@ -75,6 +75,9 @@ class TABLETENNIS_PT_players(_Panel, bpy.types.Panel):
             else:
                 box.prop(player, "handedness")
                 box.prop(player, "height_m")
+                box.prop(player, "controller")
+                if player.controller == "FILE":
+                    box.prop(player, "controller_path")
                 box.prop(player, "rig")
                 if player.rig is not None:
                     box.prop(player, "bone_map")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import bpy
 from bpy.props import (
     BoolProperty,
@@ -71,7 +73,7 @@ class TTS_PlayerSettings(bpy.types.PropertyGroup):
             (
                 "humanoid",
                 "Humanoid",
-                "The simulated humanoid (holds its ready pose until learned controllers ship)",
+                "The simulated humanoid: plays strokes with its controller",
             ),
         ),
         default="floating",
@@ -89,6 +91,25 @@ class TTS_PlayerSettings(bpy.types.PropertyGroup):
         min=1.4,
         max=2.1,
         unit="LENGTH",
+    )
+    controller: EnumProperty(
+        name="Controller",
+        description="What drives a humanoid's joints",
+        items=(
+            (
+                "SHIPPED",
+                "Shipped tracker",
+                "presets/controllers/tracker.npz: the learned tracking policy playing library strokes picked by ball control",
+            ),
+            ("FILE", "Bundle file", "A tracking bundle (.npz) made by `python -m training imitate`"),
+            ("NONE", "Stand still", "No controller: the humanoid holds its ready pose and does not strike"),
+        ),
+        default="SHIPPED",
+    )
+    controller_path: StringProperty(
+        name="Bundle",
+        description="The tracking bundle (.npz) this humanoid plays with",
+        subtype="FILE_PATH",
     )
     rig: PointerProperty(
         name="Rig",
@@ -323,6 +344,18 @@ def _sent_shots(settings: TTS_Settings) -> list[TTS_Shot]:
     return [s for s in settings.shots if (all(uses) if s.player == "ANY" else uses[int(s.player)])]
 
 
+def player_controller(index: int, player) -> str:
+    """The PlayerSpec.controller string of a player: '' (shipped), 'none', or an existing bundle's path."""
+    if player.kind != "humanoid" or player.controller == "SHIPPED":
+        return ""
+    if player.controller == "NONE":
+        return "none"
+    path = bpy.path.abspath(player.controller_path) if player.controller_path else ""
+    if not path or not os.path.isfile(path):
+        raise ValueError(f"player {index}: controller bundle {player.controller_path!r} is not a file")
+    return path
+
+
 def settings_request(settings: TTS_Settings) -> dict:
     """The plain dict the simulation worker turns into MatchSettings (shot targets read off their empties)."""
     return {
@@ -338,8 +371,9 @@ def settings_request(settings: TTS_Settings) -> dict:
                 "height_m": round(p.height_m, 4),
                 "normal_noise_rad": round(p.normal_noise_rad, 6),
                 "speed_noise": round(p.speed_noise, 6),
+                "controller": player_controller(i, p),
             }
-            for p in (settings.player_0, settings.player_1)
+            for i, p in enumerate((settings.player_0, settings.player_1))
         ],
         "shots": [
             {

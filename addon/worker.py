@@ -32,6 +32,7 @@ def match_settings(request: dict[str, Any]):
             height_m=float(p["height_m"]),
             normal_noise_rad=float(p.get("normal_noise_rad", PlayerSpec.normal_noise_rad)),
             speed_noise=float(p.get("speed_noise", PlayerSpec.speed_noise)),
+            controller=str(p.get("controller", "")),
         )
         for p in request["players"]
     )

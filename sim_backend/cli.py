@@ -44,17 +44,17 @@ class ProgressBar:
             sys.stderr.write(f"{self.label}: {text} in {time.monotonic() - self.start:.1f} s\n")
 
 
-def _players(text: str) -> tuple[PlayerSpec, PlayerSpec]:
+def _players(text: str, controller: str = "") -> tuple[PlayerSpec, PlayerSpec]:
     kinds = [k.strip() for k in text.split(",")]
     if len(kinds) != 2:
         raise SettingsError(
             f"--players needs two kinds separated by a comma (e.g. floating,floating), got {text!r}"
         )
-    return PlayerSpec(kind=kinds[0]), PlayerSpec(kind=kinds[1])
+    return PlayerSpec(kind=kinds[0], controller=controller), PlayerSpec(kind=kinds[1], controller=controller)
 
 
 def _settings(args: argparse.Namespace) -> MatchSettings:
-    players = _players(args.players)
+    players = _players(args.players, getattr(args, "controller", "") or "")
     for i, p in enumerate(players):
         p.validate(f"--players[{i}]")
     shots = load_shots(args.shots) if args.shots else ()
@@ -161,6 +161,11 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--seed", type=int, default=0)
     sim.add_argument("--players", default="floating,floating", help="two player kinds: floating or humanoid")
     sim.add_argument("--shots", help="JSON shot list: skill and target per shot")
+    sim.add_argument(
+        "--controller",
+        default="",
+        help="humanoids' tracking bundle (default: the shipped presets/controllers/tracker.npz; 'none': stand still)",
+    )
     sim.add_argument("--first-server", type=int, default=0)
     sim.add_argument("--out", required=True, help="recording to write (.npz)")
     sim.add_argument("--usd", help="also export the recording to this USD file")

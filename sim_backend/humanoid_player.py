@@ -1,7 +1,8 @@
 """Humanoid players in a match: the body world stepped beside the ball world, paddles read from the hands.
 
-Until learned controllers are shipped (the skill-controller issue) a humanoid holds its ready pose
-under PD control: it stands, is recorded and can be baked, but it does not strike the ball.
+A humanoid with a controller (sim_backend.skill_player) plays strokes at the ball; with
+`controller="none"` it holds its ready pose under PD control: it stands, is recorded and can be
+baked, but does not strike the ball.
 """
 
 from __future__ import annotations
@@ -65,17 +66,32 @@ class BodyGroup:
 
 
 class HumanoidRuntime:
-    """A humanoid holding its ready pose (no learned controller yet): it moves only as PD control lets it."""
+    """A humanoid: with a `SkillController` it plays strokes; without one it holds its ready pose."""
 
-    def __init__(self, side: int, spec: PlayerSpec, planner: RacketPlanner, group: BodyGroup) -> None:
+    def __init__(
+        self, side: int, spec: PlayerSpec, planner: RacketPlanner, group: BodyGroup, controller=None
+    ) -> None:
         self.side = side
         self.spec = spec
         self.physics = planner.physics
         self.group = group
         self.config = PlayerConfig(spec.handedness, spec.height_m)
+        self.controller = controller
+        self._fresh = True
 
     def reset(self) -> None:
-        """The body keeps its state across points; the group resets it when asked."""
+        """The body keeps its state across points; the group resets it when asked. The controller
+        takes up the body where it stands at its next tick."""
+        self._fresh = True
+
+    def control(self, t: float) -> None:
+        """Called before every body step: the controller writes its PD targets at its own rate."""
+        if self.controller is None:
+            return
+        if self._fresh:
+            self.controller.reset(t, self.group.data)
+            self._fresh = False
+        self.controller.act(t, self.group.data, self.group.paddle(self.side))
 
     def paddle(self, t: float) -> PaddleCommand:
         return self.group.paddle(self.side)
@@ -96,16 +112,31 @@ class HumanoidRuntime:
         )
 
     def can_replan(self, t: float) -> bool:
-        return False
+        """Before the chosen stroke's clip has started (a replan after the bounce sees the ball better)."""
+        c = self.controller
+        if c is None:
+            return False
+        return c.choice is None or t < c.reference.current.t0_s
 
     def frames_ahead(self, t: float) -> int:
         return 1
 
     def plan_return(
-        self, ball: BallState, target_xy, bounced, flight_time_range_s, max_speed, forehand
+        self, ball: BallState, target_xy, bounced, flight_time_range_s, max_speed, forehand, skill=None
     ) -> bool:
-        """No controller to play a stroke with."""
-        return False
+        """Pick and schedule a stroke (False: no controller, or no stroke reaches the ball)."""
+        if self.controller is None:
+            return False
+        if self._fresh:
+            self.controller.reset(ball.t_s, self.group.data)
+            self._fresh = False
+        return self.controller.plan(ball, bounced, target_xy, skill, ball.t_s)
 
     def plan_serve(self, strike: BallState, target_xy: tuple[float, float]) -> bool:
-        return False
+        """Serve: strike the tossed ball with a forehand push so it bounces on the own court first."""
+        if self.controller is None:
+            return False
+        if self._fresh:
+            self.controller.reset(strike.t_s, self.group.data)
+            self._fresh = False
+        return self.controller.plan_serve(strike, target_xy)

@@ -153,7 +153,13 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
         current_shot[receiver] = shot
         style = SKILL_STYLES[shot.skill]
         players[receiver].plan_return(
-            ball, shot.target_xy, bounced, style.flight_time_range_s, style.max_ball_speed_mps, None
+            ball,
+            shot.target_xy,
+            bounced,
+            style.flight_time_range_s,
+            style.max_ball_speed_mps,
+            None,
+            skill=shot.skill,
         )
 
     def step_frame() -> None:
@@ -168,6 +174,9 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
                     c = p.paddle(t)
                     world.set_paddle_one(k, 0, c.pos, c.quat, c.vel, c.angvel)
                 contacts = world.advance(substeps // body_steps)
+                for p in players:
+                    if hasattr(p, "control"):
+                        p.control(t)
                 bodies.step()
                 t = float(world.time[0])
                 handle(contacts)

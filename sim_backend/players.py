@@ -32,7 +32,7 @@ class PlayerRuntime(Protocol):
     def can_replan(self, t: float) -> bool: ...
     def frames_ahead(self, t: float) -> int: ...
     def plan_return(
-        self, ball: BallState, target_xy, bounced, flight_time_range_s, max_speed, forehand
+        self, ball: BallState, target_xy, bounced, flight_time_range_s, max_speed, forehand, skill=None
     ) -> bool: ...
     def plan_serve(self, strike: BallState, target_xy: tuple[float, float]) -> bool: ...
 
@@ -80,7 +80,9 @@ class FloatingRuntime:
         segments = self.player.segments
         return 2 if segments and t < segments[-1].t1 else 4
 
-    def plan_return(self, ball, target_xy, bounced, flight_time_range_s, max_speed, forehand) -> bool:
+    def plan_return(
+        self, ball, target_xy, bounced, flight_time_range_s, max_speed, forehand, skill=None
+    ) -> bool:
         plan = self.player.plan_and_follow(ball, target_xy, bounced, flight_time_range_s, max_speed, forehand)
         return plan is not None
 
@@ -111,5 +113,18 @@ def make_players(
         if spec.kind == "floating":
             out.append(FloatingRuntime(i, spec, planner, stream))
         else:
-            out.append(HumanoidRuntime(i, spec, planner, group))
+            controller = None if spec.controller == "none" else _skill_controller(spec, i, planner, group)
+            out.append(HumanoidRuntime(i, spec, planner, group, controller))
     return out, group
+
+
+def _skill_controller(spec: PlayerSpec, side: int, planner: RacketPlanner, group):
+    """The stroke-playing controller of the humanoid on `side` (its bundle and the stroke library)."""
+    from sim_backend.body_world import facing_yaw_rad
+    from sim_backend.skill_player import SkillController, StrokeLibrary, load_controller
+
+    config = PlayerConfig(spec.handedness, spec.height_m)
+    policy = load_controller(spec.controller or None)
+    library = StrokeLibrary.load(config=config)
+    index = group.world.players[group.index_of_side[side]]
+    return SkillController(policy, library, planner.physics, side, index, facing_yaw_rad(side))

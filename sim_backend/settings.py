@@ -29,6 +29,8 @@ class PlayerSpec:
     # Stroke imprecision of a floating paddle: face tilt (rad, std) and racket speed error (fraction, std).
     normal_noise_rad: float = 0.03
     speed_noise: float = 0.02
+    # A humanoid's controller: "" for the shipped one, a bundle path, or "none" (holds its ready pose).
+    controller: str = ""
 
     def validate(self, where: str) -> None:
         if self.kind not in PLAYER_KINDS:
@@ -39,6 +41,10 @@ class PlayerSpec:
             raise SettingsError(f"{where}.handedness must be 'right' or 'left', got {self.handedness!r}")
         if not (math.isfinite(self.height_m) and 1.4 <= self.height_m <= 2.1):
             raise SettingsError(f"{where}.height_m must be between 1.4 and 2.1 m, got {self.height_m!r}")
+        if not isinstance(self.controller, str):
+            raise SettingsError(
+                f"{where}.controller must be a bundle path, '' or 'none', got {self.controller!r}"
+            )
         for name, hi in (("normal_noise_rad", 0.2), ("speed_noise", 0.5)):
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v <= hi):

@@ -54,17 +54,24 @@ def smoke(samples: int, out: Path, n_envs: int = 32, seed: int = 0, quiet: bool 
 
 
 def _overrides(pairs: list[str], config):
-    """`key=value` settings on top of a config dataclass; values parsed as JSON (numbers, lists)."""
-    from dataclasses import fields, replace
+    """`key=value` settings on top of a config dataclass, `env.key=value` for a nested one; values parsed as JSON."""
+    from dataclasses import fields, is_dataclass, replace
 
-    names = {f.name for f in fields(config)}
+    nested: dict[str, list[str]] = {}
     changes = {}
+    names = {f.name: f for f in fields(config)}
     for pair in pairs:
         key, _, value = pair.partition("=")
-        if key not in names:
+        head, dot, rest = key.partition(".")
+        if head not in names or (dot and not is_dataclass(getattr(config, head))):
             raise SystemExit(f"error: --set {key}: unknown setting; known: {', '.join(sorted(names))}")
+        if dot:
+            nested.setdefault(head, []).append(f"{rest}={value}")
+            continue
         parsed = json.loads(value)
         changes[key] = tuple(parsed) if isinstance(parsed, list) else parsed
+    for head, sub in nested.items():
+        changes[head] = _overrides(sub, getattr(config, head))
     return replace(config, **changes)
 
 
@@ -73,10 +80,10 @@ def imitate(
 ) -> dict:
     """Train the latent-conditioned imitation policy of `skill` ("universal": every skill's clips)."""
     from sim_backend.bundle import Segment, Spec
+    from sim_backend.motion_clip import load_clip
     from training.envs.imitation import ACTION_SPEC
     from training.envs.imitation import OBS_SPEC as IMITATION_OBS
     from training.imitation.learner import ImitationLearner, ImitationLearnerConfig
-    from training.motions.clip import load_clip
 
     pattern = "*.npz" if skill == "universal" else f"{skill}_*.npz"
     paths = sorted(p for p in motions.glob(pattern) if skill != "universal" or not p.name.startswith("ready"))
@@ -87,6 +94,15 @@ def imitate(
         list(overrides), ImitationLearnerConfig(n_envs=n_envs, total_samples=samples, seed=seed)
     )
     learner = ImitationLearner(clips, config, out)
+    launches = out / "launches.jsonl"
+    if learner.samples < config.total_samples:
+        with open(launches, "a") as f:
+            f.write(
+                json.dumps(
+                    {"command": " ".join(sys.argv), "commit": _commit(), "from_samples": learner.samples}
+                )
+                + "\n"
+            )
     history = learner.train()
     obs_spec = Spec((*IMITATION_OBS.segments, Segment("latent", config.latent_size)))
     manifest = {
@@ -95,9 +111,14 @@ def imitate(
         "skill": None if skill == "universal" else skill,
         "control_hz": config.env.control_hz,
         "action_scale_rad": config.env.action_scale_rad,
+        "velocity_feedforward": config.env.velocity_feedforward,
         "latent_size": config.latent_size,
         "provenance": {
             "command": " ".join(sys.argv),
+            # Every training launch on this run directory (a run resumed from checkpoints has several).
+            "launches": [json.loads(line) for line in launches.read_text().splitlines()]
+            if launches.exists()
+            else [],
             "config": json.loads(json.dumps(config, default=lambda o: getattr(o, "__dict__", str(o)))),
             "commit": _commit(),
             "samples": learner.samples,
@@ -111,6 +132,42 @@ def imitate(
     last = history[-1] if history else {}
     return {
         k: last.get(k) for k in ("samples", "wall_s", "tracking_reward", "style_reward", "encoder_reward")
+    }
+
+
+def evaluate_skills(
+    controllers: list[str], balls: int, hard_balls: int, seed: int, out: Path, motions: Path
+) -> dict:
+    """Evaluate each `NAME=BUNDLE` (default: the shipped tracker) and write the report."""
+    from sim_backend.bundle import BundleError
+    from sim_backend.motion_clip import load_clip
+    from sim_backend.reference import StrokeLibrary
+    from sim_backend.skill_player import DEFAULT_CONTROLLER, load_controller
+    from training.evaluation.report import evaluate_controller, write_report
+
+    if balls < 1 or hard_balls < 1:
+        raise SystemExit("error: --balls and --hard-balls must be at least 1")
+    pairs = controllers or [f"ours={DEFAULT_CONTROLLER}"]
+    library = StrokeLibrary.load(motions)
+    clips = [
+        load_clip(motions / e["file"]) for e in json.loads((motions / "manifest.json").read_text())["clips"]
+    ]
+    results = []
+    for pair in pairs:
+        name, sep, path = pair.partition("=")
+        if not sep:
+            name, path = Path(pair).stem, pair
+        try:
+            policy = load_controller(path)
+        except BundleError as e:
+            raise SystemExit(f"error: --controller {pair}: {e}") from None
+        print(f"evaluating {name} ({path}) on {balls} + {hard_balls} balls", file=sys.stderr, flush=True)
+        results.append(evaluate_controller(name, policy, library, clips, balls, hard_balls, seed))
+    js, md = write_report(results, out)
+    return {
+        "json": str(js),
+        "markdown": str(md),
+        "results": [{k: r[k] for k in ("name", "training_balls", "hard_balls")} for r in results],
     }
 
 
@@ -142,13 +199,39 @@ def main() -> None:
     im.add_argument(
         "--set", nargs="*", default=[], metavar="KEY=VALUE", help="ImitationLearnerConfig settings"
     )
+    ev = sub.add_parser(
+        "evaluate-skills",
+        help="the skill level's drill and metrics -> docs/results/skills.md and skills.json",
+    )
+    ev.add_argument(
+        "--controller", action="append", default=[], metavar="NAME=BUNDLE",
+        help="a tracking bundle to evaluate (repeatable); default: the shipped presets/controllers/tracker.npz",
+    )  # fmt: skip
+    ev.add_argument("--balls", type=int, default=1000, help="balls from the training distribution")
+    ev.add_argument("--hard-balls", type=int, default=1000, help="balls from the hard distribution")
+    ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--out", default="docs/results")
+    ev.add_argument("--motions", default="presets/motions")
     s = sub.add_parser("smoke", help="PPO on the floating-reach task; shows that learning happens")
     s.add_argument("--samples", type=int, default=60_000)
     s.add_argument("--out", default="runs/smoke")
     s.add_argument("--envs", type=int, default=32)
     s.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    if args.command == "smoke":
+    if args.command == "evaluate-skills":
+        print(
+            json.dumps(
+                evaluate_skills(
+                    args.controller,
+                    args.balls,
+                    args.hard_balls,
+                    args.seed,
+                    Path(args.out),
+                    Path(args.motions),
+                )
+            )
+        )
+    elif args.command == "smoke":
         print(json.dumps(smoke(args.samples, Path(args.out), args.envs, args.seed)))
     elif args.command == "imitate":
         print(

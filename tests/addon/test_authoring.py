@@ -103,6 +103,17 @@ def test_learned_strategies_are_refused_until_they_ship(scene, tmp_path: Path) -
     )
 
 
+def test_a_missing_controller_bundle_is_refused_by_name(scene, tmp_path: Path) -> None:
+    s = scene.tabletennis
+    s.player_0.kind = "humanoid"
+    s.player_0.controller = "FILE"
+    s.player_0.controller_path = str(tmp_path / "nope.npz")
+    s.recording_path = str(tmp_path / "never.npz")
+    with pytest.raises(RuntimeError, match="player 0: controller bundle .*nope.npz.* is not a file"):
+        bpy.ops.tabletennis.simulate()
+    assert not (tmp_path / "never.npz").exists()
+
+
 def _user_marker_and_objects(scene) -> tuple[set, list]:
     return {o.name for o in scene.objects}, [(m.name, m.frame) for m in scene.timeline_markers]
 

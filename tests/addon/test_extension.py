@@ -27,6 +27,10 @@ def test_zip_bundles_mujoco_for_both_pythons_but_not_numpy(extension_zip: Path) 
     # The extension source is the repo root minus what [build] excludes.
     assert "__init__.py" in names and "addon/bake.py" in names and "sim_backend/match.py" in names
     assert not any(n.startswith(("training/", "tests/", "docs/", "tools/")) for n in names)
+    # Humanoids play with the shipped tracker and the stroke library; experiments stay out.
+    assert "presets/controllers/tracker.npz" in names and "presets/motions/manifest.json" in names
+    assert sum(n.startswith("presets/motions/") and n.endswith(".npz") for n in names) == 127
+    assert not any(n.startswith("presets/controllers/experimental/") for n in names)
 
 
 def test_each_platform_zip_holds_only_its_wheels(extension_zip: Path) -> None:

@@ -389,12 +389,13 @@ def test_same_seed_same_recording_other_seed_differs() -> None:
 @pytest.mark.parametrize(
     "players",
     [
-        (PlayerSpec("humanoid"), PlayerSpec("humanoid")),
-        (PlayerSpec("humanoid", handedness="left", height_m=1.6), PlayerSpec()),
+        (PlayerSpec("humanoid", controller="none"), PlayerSpec("humanoid", controller="none")),
+        (PlayerSpec("humanoid", handedness="left", height_m=1.6, controller="none"), PlayerSpec()),
+        (PlayerSpec("humanoid"), PlayerSpec("humanoid", handedness="left")),
     ],
-    ids=["two-humanoids", "left-hander-vs-floating"],
+    ids=["two-standing-humanoids", "standing-left-hander-vs-floating", "two-playing-humanoids"],
 )
-def test_humanoid_players_stand_and_are_recorded(tmp_path: Path, players) -> None:
+def test_humanoid_players_are_recorded(tmp_path: Path, players) -> None:
     rec = simulate(MatchSettings(mode="match", points=4, seed=3, players=players))
     rec.validate()
     again = load_recording(save_recording(rec, tmp_path / "h.npz"))
@@ -407,7 +408,9 @@ def test_humanoid_players_stand_and_are_recorded(tmp_path: Path, players) -> Non
             names = info["body_names"]
             assert len(names) == 15 and rec.qpos[i].shape == (rec.n_frames, 38)
             pelvis = rec.body_pos[i, :, names.index("pelvis")]
-            assert pelvis[:, 2].min() > 0.75, f"player {i} fell: pelvis down to {pelvis[:, 2].min():.2f} m"
+            if spec.controller == "none":
+                # Held in the ready pose under PD control, nobody falls.
+                assert pelvis[:, 2].min() > 0.75, f"player {i} fell: pelvis down to {pelvis[:, 2].min():.2f} m"
             # The free root (7 of the 38) is the pelvis.
             np.testing.assert_allclose(rec.qpos[i][:, 0:3], pelvis, atol=1e-6)
             # The paddle stays in the playing hand.

@@ -27,7 +27,7 @@ def test_reset_starts_on_a_clip_frame_with_its_velocities():
     env = ImitationEnv(4, [clip], seed=3)
     p = env.player
     for i in range(4):
-        f = int(round(env.start_s[i] * clip.fps))
+        f = int(round(-env.refs[i].current.t0_s * clip.fps))
         assert np.allclose(env.bodies.qpos[i, p.root_qpos.start : p.joint_qpos.stop], clip.qpos[f])
         # Hinge velocity of the swinging shoulder: the forward difference of the clip's angles.
         j = list(joint_names(clip.config)).index("right_shoulder_y")
@@ -62,3 +62,33 @@ def test_falling_terminates_and_resets():
         failed |= r.info["failed"]
     assert failed.all()
     assert np.all(env.bodies.qpos[:, env.player.root_qpos.start + 2] > 0.7)  # reset to a standing frame
+
+
+def test_sequence_mode_chains_placed_clips_within_the_shift_and_yaw_limits():
+    from training.envs.imitation import ImitationConfig
+
+    clip = _arm_swing_clip(0.2)
+    cfg = ImitationConfig(sequence=True, max_shift_m=0.3, max_yaw_rad=0.35, max_hold_s=0.2)
+    env = ImitationEnv(4, [clip], cfg, seed=1)
+    firsts = [r.current for r in env.refs]
+    refs_seen = []
+    last_root = None
+    max_jump = 0.0
+    for _ in range(150):
+        result = env.step(np.zeros((4, 31)))
+        q, _, _, _, _ = env._reference(0)
+        if last_root is not None:
+            ok = ~result.done
+            max_jump = max(
+                max_jump, float(np.max(np.linalg.norm(q[ok, 0:2] - last_root[ok], axis=1), initial=0))
+            )
+        last_root = q[:, 0:2]
+        refs_seen.extend(
+            r.current for r in env.refs if r.current not in firsts and r.current not in refs_seen
+        )
+    assert refs_seen, "no clip was chained after the first"
+    for placement in refs_seen:
+        assert abs(placement.yaw) <= 0.35 * 8 + 1e-9  # yaw accumulates over chained clips
+    # Consecutive reference roots (30 Hz) never jump: chained clips are blended in. A 0.3 m shift over the
+    # 0.25 s blend moves the root at most ~2.5 cm per step (smoothstep peak 1.5x), plus the clip's own motion.
+    assert max_jump < 0.06

@@ -3,9 +3,14 @@
 Levers from DESIGN.md to cut samples: reference state initialisation (each episode starts at a random
 frame of a random clip, with the clip's velocities), early termination (a fall, or the body drifting
 `max_body_error_m` from the reference), PD targets relative to the reference pose (action = offset
-from the clip's next hinge angles, scaled by `action_scale_rad`), observation normalisation (in the
-runner), and a DeepMimic-style tracking reward: pose, joint velocity, end effectors and paddle, root.
-The adversarial style reward of the paper's Eq. 1-4 is added on top by the learner.
+from the reference's next hinge angles, scaled by `action_scale_rad`, led by the reference velocity
+as in sim_backend.tracking), observation normalisation (in the runner), and a DeepMimic-style
+tracking reward: pose, joint velocity, end effectors and paddle, root. The adversarial style reward
+of the paper's Eq. 1-4 is added on top by the learner.
+
+With `sequence=True` the reference is what the runtime players play (sim_backend.reference): after
+each clip a random next one, rotated up to `max_yaw_rad` and shifted up to `max_shift_m` on the floor,
+started part-way into its ready phase and blended in, so the policy learns to step between strokes.
 """
 
 from __future__ import annotations
@@ -19,11 +24,19 @@ import numpy as np
 from sim_backend.body_world import build_body_world
 from sim_backend.bundle import Segment, Spec
 from sim_backend.envs import StepResult, VecEnv
-from sim_backend.envs import observations as obs_lib
 from sim_backend.envs.body_batch import BodyBatch
 from sim_backend.humanoid import BODY_NAMES, NUM_ACTUATED_DOF, joint_ranges_rad
+from sim_backend.motion_clip import MotionClip
+from sim_backend.reference import (
+    TRACKER_OBS,
+    Placement,
+    Reference,
+    ReferenceKinematics,
+    Stroke,
+    tracker_observation,
+)
+from sim_backend.tracking import TrackingLaw
 from training.imitation.features import KEY_BODIES, frame_features
-from training.motions.clip import MotionClip
 
 END_EFFECTORS = ("head", "right_hand", "left_hand", "right_foot", "left_foot")
 BODY_DT_S = 1.0 / 240.0
@@ -43,30 +56,16 @@ class ImitationConfig:
     end_effector_weight: float = 0.2
     paddle_weight: float = 0.1
     root_weight: float = 0.15
+    velocity_feedforward: bool = True
+    sequence: bool = False
+    max_shift_m: float = 0.3
+    max_yaw_rad: float = 0.35
+    max_late_start_s: float = 0.25
+    max_hold_s: float = 0.4
 
 
-OBS_SPEC = Spec(
-    (
-        Segment("body", obs_lib.HUMANOID_BODY_SIZE),
-        Segment("reference_hinges_minus_current", NUM_ACTUATED_DOF),
-        Segment("reference_root_offset", 3),
-        Segment("clip_phase", 2),
-    )
-)
+OBS_SPEC = TRACKER_OBS
 ACTION_SPEC = Spec((Segment("pd_target_offsets", NUM_ACTUATED_DOF),))
-
-
-def _clip_velocities(model: mujoco.MjModel, adr: slice, vadr: slice, clip: MotionClip) -> np.ndarray:
-    """Per-frame qvel of one player from its clip's qpos (forward differences, the last repeated)."""
-    qvel = np.zeros((clip.n_frames, vadr.stop - vadr.start))
-    full0, full1 = np.zeros(model.nq), np.zeros(model.nq)
-    v = np.zeros(model.nv)
-    for t in range(clip.n_frames - 1):
-        full0[adr], full1[adr] = clip.qpos[t], clip.qpos[t + 1]
-        mujoco.mj_differentiatePos(model, v, 1.0 / clip.fps, full0, full1)
-        qvel[t] = v[vadr]
-    qvel[-1] = qvel[-2]
-    return qvel
 
 
 class ImitationEnv(VecEnv):
@@ -93,23 +92,26 @@ class ImitationEnv(VecEnv):
         self.player = p
         self.body_steps = round(1.0 / (config.control_hz * BODY_DT_S))
         self.control_dt_s = self.body_steps * BODY_DT_S
-        self.clip_qvel = [_clip_velocities(self.world.model, slice(p.root_qpos.start, p.joint_qpos.stop),
-                                           slice(p.root_qvel.start, p.joint_qvel.stop), c) for c in self.clips]  # fmt: skip
+        adr = slice(p.root_qpos.start, p.joint_qpos.stop)
+        vadr = slice(p.root_qvel.start, p.joint_qvel.stop)
+        self.strokes = [Stroke.from_clip(c, self.world.model, adr, vadr) for c in self.clips]
+        self.clip_qvel = [st.qvel for st in self.strokes]
+        self.kinematics = ReferenceKinematics(p.config)
+        self.ee_index = [BODY_NAMES.index(n) for n in END_EFFECTORS]
+        self.refs: list[Reference | None] = [None] * n_envs
+        self.time_s = np.zeros(n_envs)
         self.ranges = joint_ranges_rad(p.config)
+        self.law = TrackingLaw(p.config, config.action_scale_rad, config.velocity_feedforward)
         self.ee_bodies = np.array([p.body_ids[BODY_NAMES.index(n)] for n in END_EFFECTORS])
         self.rngs = [np.random.default_rng([seed, i]) for i in range(n_envs)]
         self.clip_index = np.zeros(n_envs, np.int64)
-        self.start_s = np.zeros(n_envs)
         self.steps = np.zeros(n_envs, np.int64)
+        self.next_at = np.full(n_envs, np.inf)
         self.obs_size = OBS_SPEC.size
         self.action_size = ACTION_SPEC.size
         self.reset()
 
     # ---- reference ----------------------------------------------------------------------------------
-    def _frame(self, env: int, t_s: float) -> int:
-        clip = self.clips[self.clip_index[env]]
-        return min(int(round(t_s * clip.fps)), clip.n_frames - 1)
-
     def _reference(
         self, offset_steps: int
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -120,24 +122,47 @@ class ImitationEnv(VecEnv):
         paddle = np.zeros((self.n_envs, 3))
         phase = np.zeros(self.n_envs)
         for i in range(self.n_envs):
-            clip = self.clips[self.clip_index[i]]
-            f = self._frame(i, self.start_s[i] + (self.steps[i] + offset_steps) * self.control_dt_s)
-            qpos[i], qvel[i], paddle[i] = (
-                clip.qpos[f],
-                self.clip_qvel[self.clip_index[i]][f],
-                clip.paddle_pos[f],
+            qpos[i], qvel[i], phase[i] = self.refs[i].sample(
+                self.time_s[i] + offset_steps * self.control_dt_s
             )
-            ee[i] = clip.body_pos[f, [BODY_NAMES.index(n) for n in END_EFFECTORS]]
-            phase[i] = f / max(clip.n_frames - 1, 1)
+            ee[i], paddle[i] = self.kinematics(qpos[i], self.ee_index)
         return qpos, qvel, ee, paddle, phase
 
     def _ended(self) -> np.ndarray:
+        """Clip mode: the episode's clip has played to its end."""
+        if self.config.sequence:
+            return np.zeros(self.n_envs, bool)
         out = np.zeros(self.n_envs, bool)
         for i in range(self.n_envs):
-            clip = self.clips[self.clip_index[i]]
-            t = self.start_s[i] + (self.steps[i] + 1) * self.control_dt_s
-            out[i] = t * clip.fps >= clip.n_frames - 1
+            cur = self.refs[i].current
+            out[i] = (
+                self.time_s[i] + self.control_dt_s - cur.t0_s
+            ) * cur.stroke.clip.fps >= cur.stroke.clip.n_frames - 1
         return out
+
+    def _chain(self) -> None:
+        """Sequence mode: after a clip (and an optional hold) comes a random next one, placed and blended."""
+        cfg = self.config
+        for i in range(self.n_envs):
+            ref, t, rng = self.refs[i], self.time_s[i], self.rngs[i]
+            cur = ref.current
+            if not np.isfinite(self.next_at[i]):
+                if t < cur.t0_s + cur.stroke.clip.duration_s - ref.min_blend_s:
+                    continue
+                self.next_at[i] = t + rng.uniform(0.0, cfg.max_hold_s)
+            if t < self.next_at[i]:
+                continue
+            c = int(rng.integers(len(self.strokes)))
+            stroke = self.strokes[c]
+            r = cfg.max_shift_m * np.sqrt(rng.uniform())
+            a = rng.uniform(0, 2 * np.pi)
+            yaw = float(rng.uniform(-cfg.max_yaw_rad, cfg.max_yaw_rad))
+            # Where this clip's contact point would be with no move, then moved by (r, a) on the floor.
+            here = cur.world_point(stroke.contact_pos) + np.array([r * np.cos(a), r * np.sin(a), 0.0])
+            late = rng.uniform(0.0, cfg.max_late_start_s)
+            ref.play(Placement.at_contact(stroke, t - late + stroke.contact_s, here, cur.yaw + yaw), now_s=t)
+            self.clip_index[i] = c
+            self.next_at[i] = np.inf
 
     # ---- episodes -----------------------------------------------------------------------------------
     def reset(self, ids: np.ndarray | None = None) -> np.ndarray:
@@ -154,22 +179,24 @@ class ImitationEnv(VecEnv):
             c = int(rng.integers(len(self.clips)))
             clip = self.clips[c]
             f = int(rng.integers(max(clip.n_frames - 2, 1)))
-            self.clip_index[i], self.start_s[i], self.steps[i] = c, f / clip.fps, 0
+            self.clip_index[i], self.steps[i], self.time_s[i] = c, 0, 0.0
+            self.refs[i] = Reference(Placement(self.strokes[c], -f / clip.fps, 0.0, np.zeros(3)))
+            self.next_at[i] = np.inf
         self.bodies.reset_ready(ids)
         for i in ids:
-            clip, f = self.clips[self.clip_index[i]], self._frame(i, self.start_s[i])
-            self.bodies.qpos[i, p.root_qpos.start : p.joint_qpos.stop] = clip.qpos[f]
-            self.bodies.qvel[i, p.root_qvel.start : p.joint_qvel.stop] = self.clip_qvel[self.clip_index[i]][f]
+            q, v, _ = self.refs[i].sample(0.0)
+            self.bodies.qpos[i, p.root_qpos.start : p.joint_qpos.stop] = q
+            self.bodies.qvel[i, p.root_qvel.start : p.joint_qvel.stop] = v
         self.bodies.batch.forward(np.sort(ids), stage=mujoco.mjtStage.mjSTAGE_VEL)
 
     def step(self, actions: np.ndarray) -> StepResult:
         actions = self._check_actions(actions, (self.n_envs, self.action_size))
         cfg, p = self.config, self.player
-        target_qpos, _, _, _, _ = self._reference(1)
-        ctrl = target_qpos[:, 7:] + cfg.action_scale_rad * np.clip(actions, -1.0, 1.0)
-        self.bodies.ctrl[:, p.actuator_ids] = np.clip(ctrl, self.ranges[:, 0], self.ranges[:, 1])
+        target_qpos, target_qvel, _, _, _ = self._reference(1)
+        self.bodies.ctrl[:, p.actuator_ids] = self.law.ctrl(target_qpos[:, 7:], target_qvel[:, 6:], actions)
         self.bodies.step(self.body_steps)
         self.steps += 1
+        self.time_s += self.control_dt_s
         ref_qpos, ref_qvel, ref_ee, ref_paddle, _ = self._reference(0)
         qpos, qvel = self.bodies.qpos, self.bodies.qvel
         hinge_err = np.sum((qpos[:, p.joint_qpos] - ref_qpos[:, 7:]) ** 2, axis=1)
@@ -201,6 +228,8 @@ class ImitationEnv(VecEnv):
             "motion_features": self.motion_features(),
         }
         self._reset(np.nonzero(done)[0])
+        if self.config.sequence:
+            self._chain()
         return StepResult(self._observe(), reward, done, info)
 
     def motion_features(self) -> np.ndarray:
@@ -214,19 +243,8 @@ class ImitationEnv(VecEnv):
     def _observe(self) -> np.ndarray:
         p, b = self.player, self.bodies
         ps = b.paddles()
-        body, heading, root = obs_lib.humanoid_body(
-            b.qpos[:, p.root_qpos], b.qvel[:, p.root_qvel], b.qpos[:, p.joint_qpos], b.qvel[:, p.joint_qvel],
-            ps.pos[:, 0], ps.quat[:, 0], ps.vel[:, 0],
-        )  # fmt: skip
         ref_qpos, _, _, _, phase = self._reference(1)
-        offset = np.einsum("nij,nj->ni", heading, ref_qpos[:, 0:3] - root)
-        obs = np.concatenate(
-            [
-                body,
-                ref_qpos[:, 7:] - b.qpos[:, p.joint_qpos],
-                offset,
-                np.stack([np.sin(2 * np.pi * phase), np.cos(2 * np.pi * phase)], 1),
-            ],
-            axis=1,
-        )
-        return np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0).astype(np.float32)
+        return tracker_observation(
+            b.qpos[:, p.root_qpos], b.qvel[:, p.root_qvel], b.qpos[:, p.joint_qpos], b.qvel[:, p.joint_qvel],
+            ps.pos[:, 0], ps.quat[:, 0], ps.vel[:, 0], ref_qpos, phase,
+        )  # fmt: skip

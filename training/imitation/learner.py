@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from sim_backend.motion_clip import MotionClip
 from training.envs.imitation import ImitationConfig, ImitationEnv
 from training.imitation.features import FRAME_SIZE, ReferenceTransitions
-from training.motions.clip import MotionClip
 from training.rl.checkpoint import load_checkpoint, save_checkpoint
 from training.rl.config import PPOConfig
 from training.rl.modules import ActorCritic

@@ -14,9 +14,9 @@ from importlib.metadata import version
 from pathlib import Path
 
 from sim_backend.atomic import atomic_write
+from sim_backend.motion_clip import FORMAT_VERSION, MotionClip, save_clip
 from sim_backend.skills import SKILLS
 from training.motions.classifier import held_out_accuracy
-from training.motions.clip import FORMAT_VERSION, MotionClip, save_clip
 from training.motions.footwork import footwork_specs, plan_footwork
 from training.motions.kinematics import PlayerModel, player_model
 from training.motions.plan import FPS, MotionPlan, solve_plan

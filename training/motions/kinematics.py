@@ -10,7 +10,7 @@ import numpy as np
 
 from sim_backend.body_world import BodyWorld, PlayerIndex, build_body_world, stance_x_m
 from sim_backend.humanoid import BODY_NAMES, PlayerConfig, joint_names
-from training.motions.clip import FOOTWORK, FORMAT_VERSION, MotionClip, contact_summary
+from sim_backend.motion_clip import FOOTWORK, FORMAT_VERSION, MotionClip, contact_summary
 
 
 @dataclass(frozen=True, eq=False)

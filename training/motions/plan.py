@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 
 from sim_backend.humanoid import joint_names
-from training.motions.clip import ROOT_QPOS, MotionClip
+from sim_backend.motion_clip import ROOT_QPOS, MotionClip
 from training.motions.ik import FrameTarget, solve_clip_ik
 from training.motions.kinematics import PlayerModel, make_clip
 

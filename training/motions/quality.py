@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 
 from sim_backend.humanoid import BODY_NAMES, joint_ranges_rad
-from training.motions.clip import ROOT_QPOS, MotionClip
+from sim_backend.motion_clip import ROOT_QPOS, MotionClip
 from training.motions.kinematics import PlayerModel, player_model
 
 # Paddle speed at contact per skill (m/s), from the issue: pushes short and slow, drives long, the

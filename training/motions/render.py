@@ -12,7 +12,7 @@ import sim_backend  # noqa: F401  (chooses MUJOCO_GL=egl on a headless machine b
 from sim_backend.arena import add_arena
 from sim_backend.atomic import atomic_write
 from sim_backend.humanoid import ROOT_JOINT, add_humanoid
-from training.motions.clip import MotionClip
+from sim_backend.motion_clip import MotionClip
 
 # Three views of player 0 (pelvis near x = -1.82 m, facing +x): from its forehand side, from the
 # front across the table, and from behind.

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from sim_backend.humanoid import BODY_NAMES, ready_pose
+from sim_backend.motion_clip import FOOTWORK, LABELS, ROOT_QPOS, MotionClip
 from training.motions.bvh import BvhClip, BvhError
-from training.motions.clip import FOOTWORK, LABELS, ROOT_QPOS, MotionClip
 from training.motions.curves import frame_quat
 from training.motions.ik import FrameTarget, solve_clip_ik
 from training.motions.kinematics import PlayerModel, forward_kinematics, make_clip, player_model

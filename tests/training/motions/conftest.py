@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from training.motions.clip import MotionClip, load_clip
+from sim_backend.motion_clip import MotionClip, load_clip
 
 LIBRARY = Path(__file__).resolve().parents[3] / "presets" / "motions"
 

@@ -7,8 +7,8 @@ import json
 
 import pytest
 
+from sim_backend.motion_clip import load_clip, save_clip
 from training.motions.build import BuildError, LibraryEntry, build_clip, build_library, library_entries
-from training.motions.clip import load_clip, save_clip
 from training.motions.strokes import plan_stroke, variations
 
 

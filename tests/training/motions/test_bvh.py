@@ -12,9 +12,9 @@ import pytest
 
 from sim_backend.body_world import build_body_world
 from sim_backend.humanoid import BODY_NAMES, PlayerConfig
+from sim_backend.motion_clip import load_clip
 from training.motions.__main__ import main
 from training.motions.bvh import BvhError, load_bvh, parse_bvh
-from training.motions.clip import load_clip
 from training.motions.retarget import BoneMap, retarget
 
 # docs/bodies.md: each body's parent.

@@ -1,0 +1,193 @@
+"""`python -m training evaluate-skills`: the drill on two ball distributions, the metrics, the report.
+
+Writes docs/results/skills.json and docs/results/skills.md (atomically): for each evaluated
+controller, Table 1's metrics on balls from the training distribution (sim_backend.launcher's
+LaunchSpec) and the hard one (HARD_LAUNCH), with the ball count behind every figure, and the
+tracking precision of the imitation policy (paddle error at each clip's contact frame).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sim_backend.atomic import atomic_write
+from sim_backend.bundle import Policy
+from sim_backend.humanoid import PlayerConfig
+from sim_backend.launcher import HARD_LAUNCH, LaunchSpec
+from sim_backend.motion_clip import MotionClip
+from sim_backend.reference import Placement, Reference, StrokeLibrary
+from sim_backend.skill_player import SkillController
+from sim_backend.skills import SKILLS
+from training.evaluation.drill import run_drill
+from training.evaluation.metrics import TestDiscriminators, summarize
+
+TARGETS = {"avg_hits": 11.0, "avg_landing_error_m": 0.26, "skill_accuracy": 0.76}
+PAPER = {
+    "avg_hits": 10.93,
+    "avg_landing_error_m": 0.26,
+    "skill_accuracy": 0.76,
+    "discriminator_score": 5.72,
+    "diversity_score": 8.01,
+}
+
+
+def contact_precision(policy: Policy, clips: list[MotionClip]) -> dict[str, dict[str, float]]:
+    """Per skill: median paddle position (m) and velocity (m/s) error at the contact frame, each clip
+    tracked from its first frame with the policy's own law (training/envs/imitation.py), and the share
+    of clips tracked to the contact without a fall."""
+    import mujoco
+
+    from training.envs.imitation import ImitationConfig, ImitationEnv
+
+    strokes = [c for c in clips if c.contact_frame >= 0]
+    n = len(strokes)
+    cfg = ImitationConfig(
+        max_steps=10_000,
+        velocity_feedforward=bool(policy.manifest.get("velocity_feedforward", False)),
+        action_scale_rad=float(policy.manifest.get("action_scale_rad", 0.5)),
+    )
+    env = ImitationEnv(n, strokes, cfg, seed=0)
+    p = env.player
+    for i in range(n):
+        env.refs[i] = Reference(Placement(env.strokes[i], 0.0, 0.0, np.zeros(3)))
+    env.time_s[:] = 0.0
+    env.steps[:] = 0
+    env.bodies.reset_ready(np.arange(n))
+    for i in range(n):
+        q, v, _ = env.refs[i].sample(0.0)
+        env.bodies.qpos[i, p.root_qpos.start : p.joint_qpos.stop] = q
+        env.bodies.qvel[i, p.root_qvel.start : p.joint_qvel.stop] = v
+    env.bodies.batch.forward(np.arange(n), stage=mujoco.mjtStage.mjSTAGE_VEL)
+    obs = env._observe()
+    latent = np.zeros((n, policy.obs_spec.size - obs.shape[1]), np.float32)
+    if latent.shape[1]:
+        latent[:, 0] = 1.0
+    alive = np.ones(n, bool)
+    pos_err, vel_err = np.full(n, np.nan), np.full(n, np.nan)
+    contact_t = np.array([c.contact_frame / c.fps for c in strokes])
+    for _ in range(int(contact_t.max() * cfg.control_hz) + 2):
+        result = env.step(policy.act(np.concatenate([obs, latent], 1)))
+        alive &= ~result.info["failed"]
+        obs = result.obs
+        ps = env.bodies.paddles()
+        for i, c in enumerate(strokes):
+            if np.isnan(pos_err[i]) and alive[i] and env.time_s[i] >= contact_t[i] - 0.5 / cfg.control_hz:
+                pos_err[i] = np.linalg.norm(ps.pos[i, 0] - c.paddle_pos[c.contact_frame])
+                vel_err[i] = np.linalg.norm(ps.vel[i, 0] - c.paddle_vel[c.contact_frame])
+    out = {}
+    for skill in SKILLS:
+        idx = [i for i, c in enumerate(strokes) if c.skill == skill]
+        out[skill] = {
+            "clips": len(idx),
+            "reached_contact": float(np.mean(~np.isnan(pos_err[idx]))),
+            "paddle_error_m": float(np.nanmedian(pos_err[idx]))
+            if np.any(~np.isnan(pos_err[idx]))
+            else math.nan,
+            "paddle_velocity_error_mps": float(np.nanmedian(vel_err[idx]))
+            if np.any(~np.isnan(vel_err[idx]))
+            else math.nan,
+        }
+    return out
+
+
+def evaluate_controller(
+    name: str,
+    policy: Policy,
+    library: StrokeLibrary,
+    clips: list[MotionClip],
+    balls: int,
+    hard_balls: int,
+    seed: int,
+) -> dict:
+    disc = TestDiscriminators(clips)
+
+    def make(group, physics):
+        return SkillController(policy, library, physics, 0, group.world.players[0], 0.0)
+
+    out = {
+        "name": name,
+        "bundle": policy.manifest.get("name"),
+        "provenance": policy.manifest.get("provenance", {}),
+    }
+    for key, spec, n in (("training_balls", LaunchSpec(), balls), ("hard_balls", HARD_LAUNCH, hard_balls)):
+        start = time.perf_counter()
+        result = run_drill(PlayerConfig(), make, n, spec, seed=seed)
+        out[key] = summarize(result, clips, disc) | {"wall_s": round(time.perf_counter() - start, 1)}
+    out["test_discriminator_train_accuracy"] = disc.train_accuracy
+    out["tracking_precision"] = contact_precision(policy, clips)
+    return out
+
+
+def _fmt(v, digits=2) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "–"
+    return f"{v:.{digits}f}"
+
+
+def write_report(results: list[dict], out_dir: Path, notes: str = "") -> tuple[Path, Path]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    js = out_dir / "skills.json"
+    md = out_dir / "skills.md"
+    with atomic_write(js) as tmp:
+        tmp.write_text(json.dumps({"results": results, "targets": TARGETS, "paper": PAPER}, indent=1) + "\n")
+    lines = [
+        "# Skill level: evaluation",
+        "",
+        "Made by `python -m training evaluate-skills` (training/evaluation/). Metrics as defined in",
+        "training/evaluation/metrics.py; in brackets, the hard balls (sim_backend.launcher.HARD_LAUNCH).",
+        "",
+        "| controller | balls | Avg hits | Avg landing error m | Skill accuracy | Discriminator score | Diversity score | paddle contacts | good returns |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        a, h = r["training_balls"], r["hard_balls"]
+        lines.append(
+            f"| {r['name']} | {a['balls']} ({h['balls']}) | {_fmt(a['avg_hits'])} ({_fmt(h['avg_hits'])}) | "
+            f"{_fmt(a['avg_landing_error_m'])} ({_fmt(h['avg_landing_error_m'])}) | "
+            f"{_fmt(a['skill_accuracy'])} ({_fmt(h['skill_accuracy'])}) | "
+            f"{_fmt(a['discriminator_score'])} ({_fmt(h['discriminator_score'])}) | "
+            f"{_fmt(a['diversity_score'])} ({_fmt(h['diversity_score'])}) | "
+            f"{a['paddle_contacts']} ({h['paddle_contacts']}) | {a['good_returns']} ({h['good_returns']}) |"
+        )
+    lines += [
+        f"| paper (Table 1) | – | {PAPER['avg_hits']} | {PAPER['avg_landing_error_m']} | {PAPER['skill_accuracy']} | "
+        f"{PAPER['discriminator_score']} | {PAPER['diversity_score']} | – | – |",
+        f"| target (issue) | ≥ 1000 | ≥ {TARGETS['avg_hits']:g} | ≤ {TARGETS['avg_landing_error_m']} | ≥ {TARGETS['skill_accuracy']} | – | – | – | – |",
+        "",
+        "Skill accuracy, discriminator and diversity scores are over the strokes that touched the ball",
+        "(their count is the paddle-contacts column).",
+        "",
+        "## Outcomes of every ball",
+        "",
+    ]
+    for r in results:
+        for key in ("training_balls", "hard_balls"):
+            o = r[key]["outcomes"]
+            lines.append(
+                f"- {r['name']}, {key.replace('_', ' ')}: "
+                + ", ".join(f"{k} {v}" for k, v in sorted(o.items()))
+            )
+    lines += ["", "## Tracking precision of the imitation policy", ""]
+    lines += [
+        "Paddle error at each clip's contact frame, the clip tracked from its first frame (median over clips).",
+        "",
+    ]
+    lines += [
+        "| controller | skill | clips | reached contact | paddle error m | paddle velocity error m/s |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        for skill, t in r["tracking_precision"].items():
+            lines.append(
+                f"| {r['name']} | {skill} | {t['clips']} | {_fmt(t['reached_contact'])} | {_fmt(t['paddle_error_m'], 3)} | {_fmt(t['paddle_velocity_error_mps'])} |"
+            )
+    if notes:
+        lines += ["", notes.strip()]
+    with atomic_write(md) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+    return js, md
