@@ -121,10 +121,12 @@ def make_players(
 def _skill_controller(spec: PlayerSpec, side: int, planner: RacketPlanner, group):
     """The stroke-playing controller of the humanoid on `side` (its bundle and the stroke library)."""
     from sim_backend.body_world import facing_yaw_rad
-    from sim_backend.skill_player import SkillController, StrokeLibrary, load_controller
+    from sim_backend.skill_player import SkillController, StrokeLibrary, load_ball_control, load_controller
 
     config = PlayerConfig(spec.handedness, spec.height_m)
     policy = load_controller(spec.controller or None)
     library = StrokeLibrary.load(config=config)
     index = group.world.players[group.index_of_side[side]]
-    return SkillController(policy, library, planner.physics, side, index, facing_yaw_rad(side))
+    controller = SkillController(policy, library, planner.physics, side, index, facing_yaw_rad(side))
+    controller.ball_policy = load_ball_control(spec.controller or None)
+    return controller

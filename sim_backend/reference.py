@@ -143,13 +143,27 @@ def adapt_stroke(
     )
 
 
+def time_scaled(stroke: Stroke, speed: float) -> Stroke:
+    """`stroke` played `speed` times faster (its clip's fps and velocities scaled)."""
+    clip = replace(stroke.clip, fps=stroke.clip.fps * speed)
+    return Stroke(clip, stroke.qvel * speed, stroke.contact_s / speed, stroke.contact_pos, stroke.contact_normal,
+                  stroke.contact_vel * speed)  # fmt: skip
+
+
 class StrokeLibrary:
     """The stroke clips of one player configuration, by skill (presets/motions)."""
 
-    def __init__(self, strokes: dict[str, list[Stroke]], ready: Stroke, config: PlayerConfig) -> None:
+    def __init__(
+        self,
+        strokes: dict[str, list[Stroke]],
+        ready: Stroke,
+        config: PlayerConfig,
+        footwork: dict[str, Stroke] | None = None,
+    ) -> None:
         self.strokes = strokes
         self.ready = ready
         self.config = config
+        self.footwork = footwork or {}
 
     @staticmethod
     def load(directory: str | Path = DEFAULT_MOTIONS, config: PlayerConfig = PlayerConfig()) -> StrokeLibrary:
@@ -164,6 +178,7 @@ class StrokeLibrary:
         p = world.players[0]
         adr, vadr = slice(p.root_qpos.start, p.joint_qpos.stop), slice(p.root_qvel.start, p.joint_qvel.stop)
         strokes: dict[str, list[Stroke]] = {s: [] for s in SKILLS}
+        footwork: dict[str, Stroke] = {}
         ready = None
         source = None
         for entry in entries:
@@ -185,10 +200,12 @@ class StrokeLibrary:
                 strokes[clip.skill].append(stroke)
             elif clip.skill == "ready":
                 ready = stroke
+            else:
+                footwork[clip.skill] = stroke
         missing = [s for s, v in strokes.items() if not v]
         if missing or ready is None:
             raise BundleError(f"{directory}: the stroke library lacks {missing or ['the ready clip']}")
-        return StrokeLibrary(strokes, ready, config)
+        return StrokeLibrary(strokes, ready, config, footwork)
 
 
 @dataclass(eq=False)

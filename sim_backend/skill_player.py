@@ -34,12 +34,14 @@ from sim_backend.reference import (
     Stroke,
     StrokeLibrary,
     rot_z,
+    time_scaled,
     tracker_observation,
 )
 from sim_backend.skills import check_skill
 from sim_backend.tracking import TrackingLaw
 
 DEFAULT_CONTROLLER = REPO / "presets" / "controllers" / "tracker.npz"
+DEFAULT_BALL_CONTROL = REPO / "presets" / "controllers" / "ball_control.npz"
 
 
 @dataclass(frozen=True)
@@ -52,6 +54,9 @@ class BallControlConfig:
     height_weight: float = 4.0  # cost of a metre of contact-height mismatch against a metre of shift
     min_hit_height_m: float = 0.80
     max_late_s: float = 0.3
+    footwork_min_m: float = 0.15  # side steps for strokes that start further than this to the side
+    footwork_overlap_s: float = 0.2  # the step may run this far into the stroke clip's ready phase
+    max_footwork_speed: float = 1.8  # footwork clips play at most this much faster than captured
 
 
 @dataclass(frozen=True)
@@ -68,15 +73,15 @@ class StrokeChoice:
 # The learned ball control's input (23) and output (4): see `ball_context` and `apply_residual`.
 BALL_CONTEXT = Spec(
     (
-        Segment("ball_pos_from_stance", 3),
+        Segment("ball_pos_from_body", 3),
         Segment("ball_vel", 3),
         Segment("ball_spin", 3),
-        Segment("target_from_stance", 2),
+        Segment("target_from_body", 2),
         Segment("skill_one_hot", 5),
-        Segment("stroke_contact_from_stance", 3),
+        Segment("stroke_contact_from_body", 3),
         Segment("aim_yaw", 1),
         Segment("lead_s", 1),
-        Segment("move", 2),
+        Segment("start_root_from_body", 2),
     )
 )
 BALL_ACTION = Spec((Segment("contact_offset", 2), Segment("yaw_offset", 1), Segment("time_offset", 1)))
@@ -84,14 +89,13 @@ BALL_ACTION = Spec((Segment("contact_offset", 2), Segment("yaw_offset", 1), Segm
 RESIDUAL_SCALE = np.array([0.15, 0.15, 0.2, 0.08])
 
 
-def ball_context(choice, now_s: float, facing_yaw: float, stance: np.ndarray, current_shift: np.ndarray,
-                 target_xy) -> np.ndarray:  # fmt: skip
+def ball_context(choice, now_s: float, facing_yaw: float, body_xy: np.ndarray, target_xy) -> np.ndarray:
     """(23,) float32 in the player's frame (x toward the net): what the analytic choice saw and chose."""
     from sim_backend.skills import SKILLS
 
     rot = rot_z(facing_yaw)
     ball = choice.ball
-    origin = stance + current_shift
+    origin = np.array([body_xy[0], body_xy[1], 0.0])
     one_hot = np.zeros(5)
     one_hot[SKILLS.index(choice.skill)] = 1.0
     target = np.zeros(2) if target_xy is None else (rot.T @ (np.array([*target_xy, 0.0]) - origin))[0:2]
@@ -106,7 +110,7 @@ def ball_context(choice, now_s: float, facing_yaw: float, stance: np.ndarray, cu
             rot.T @ (contact - origin),
             [choice.yaw - facing_yaw],
             [choice.t_contact_s - now_s - choice.stroke.contact_s],
-            (rot.T @ (choice.shift - current_shift))[0:2],
+            (rot.T @ (rot_z(choice.yaw) @ choice.stroke.clip.qpos[0, 0:3] + choice.shift - origin))[0:2],
         ]
     )
     return ctx.astype(np.float32)
@@ -123,7 +127,8 @@ def apply_residual(choice, action: np.ndarray, facing_yaw: float):
 
 
 def choose_skill(ball_rel: np.ndarray, lateral_sign: float) -> str:
-    """A skill from where the ball is to be struck, in the player's frame (x forward, y left).
+    """A skill from where the ball is to be struck relative to the pelvis on the floor, in the player's
+    frame (x forward, y left; z is the ball's height above the floor).
 
     `lateral_sign` is +1 for a right-hander (forehand at -y) and -1 for a left-hander.
     """
@@ -177,29 +182,31 @@ class BallControl:
         states: Sequence[BallState],
         now_s: float,
         facing_yaw: float,
-        current_shift: np.ndarray,
+        body_xy: np.ndarray,
         target_xy: tuple[float, float] | None,
         skill: str | None,
         lateral_sign: float = 1.0,
     ) -> StrokeChoice | None:
+        """The stroke to play at one of `states`: the one whose placement needs the least move of the
+        body (standing at `body_xy`, world) and the least contact-height mismatch, in time to start."""
         cfg = self.config
         rot = rot_z(facing_yaw)
+        body = np.array([body_xy[0], body_xy[1], 0.0])
         best = None
         if skill is not None:
             check_skill(skill)
         for s in states:
             b = np.asarray(s.pos)
-            rel = rot.T @ (b - current_shift)
-            sk = skill or choose_skill(rel - self.library.ready.clip.qpos[0, 0:3] * [1, 1, 0], lateral_sign)
+            rel = rot.T @ (b - body)
+            sk = skill or choose_skill(rel, lateral_sign)
             for stroke in self.library.strokes[sk]:
                 lead = s.t_s - now_s - stroke.contact_s  # time before the clip must start
                 # Late by up to `max_late_s`: the clip starts part-way, skipping some of its ready phase.
                 if lead < -cfg.max_late_s:
                     continue
                 c = rot @ stroke.contact_pos
-                shift = b - c
-                shift[2] = 0.0
-                move = float(np.linalg.norm(shift[:2] - current_shift[:2]))
+                start_root = rot @ stroke.clip.qpos[0, 0:3] + b - c
+                move = float(np.hypot(start_root[0] - body[0], start_root[1] - body[1]))
                 if move > cfg.max_shift_m or move > cfg.max_shift_speed_mps * max(
                     lead + stroke.contact_s, 0.0
                 ):
@@ -211,9 +218,7 @@ class BallControl:
             return None
         _, sk, stroke, s = best
         yaw, landing_xy = self._aim(stroke, s, facing_yaw, target_xy)
-        c = rot_z(yaw) @ stroke.contact_pos
-        shift = np.asarray(s.pos) - c
-        shift[2] = 0.0
+        shift = Placement.at_contact(stroke, s.t_s, np.asarray(s.pos), yaw).shift
         return StrokeChoice(sk, stroke, s.t_s, s, yaw, shift, landing_xy)
 
     def _aim(
@@ -283,7 +288,7 @@ class SkillController:
         self.choice: StrokeChoice | None = None
         # The learned ball control: anything with act((1, 23)) -> (1, 4) (a bundle, or a trainer's sampler).
         self.ball_policy = None
-        self.stance = rot_z(facing_yaw) @ library.ready.clip.qpos[0, 0:3] * np.array([1.0, 1.0, 0.0])
+        self.body_xy: np.ndarray | None = None  # the pelvis on the floor at the last tick (world)
 
     def _ready_segment(self, t_s: float, shift: np.ndarray) -> Placement:
         ready = self.library.ready
@@ -298,6 +303,7 @@ class SkillController:
         shift = np.array([root[0] - nominal[0], root[1] - nominal[1], 0.0])
         self.reference = Reference(self._ready_segment(t_s, shift))
         self.choice = None
+        self.body_xy = root[0:2].copy()
         self.next_control_s = t_s
 
     def plan(self, ball: BallState, bounced: bool, target_xy, skill: str | None, now_s: float) -> bool:
@@ -305,26 +311,74 @@ class SkillController:
         return self._schedule(states, now_s, target_xy, skill)
 
     def _schedule(self, states, now_s: float, target_xy, skill: str | None) -> bool:
-        self.reference.cancel_pending(now_s)
-        shift = self.reference.current.shift
+        ref = self.reference
+        ref.cancel_pending(now_s)
+        body = self.body_xy if self.body_xy is not None else ref.sample(now_s)[0][0:2]
+        cur = ref.current
+        settled = ref.previous is None or now_s >= ref.blend_start_s + ref.blend_s
+        if settled and now_s >= cur.t0_s + cur.stroke.clip.duration_s:
+            # Holding after a stroke: the held pose moves to where the body stands, so the next
+            # blend starts from the body rather than from where the last reference left it.
+            drift = body - ref.sample(now_s)[0][0:2]
+            cur.shift = cur.shift + np.array([drift[0], drift[1], 0.0])
         choice = self.control.choose(
-            states, now_s, self.facing_yaw, shift, target_xy, skill, self.lateral_sign
+            states, now_s, self.facing_yaw, body, target_xy, skill, self.lateral_sign
         )
         if choice is None and skill is not None:
             # The asked skill reaches nowhere near the ball: play whichever does (the shot's target stays).
             choice = self.control.choose(
-                states, now_s, self.facing_yaw, shift, target_xy, None, self.lateral_sign
+                states, now_s, self.facing_yaw, body, target_xy, None, self.lateral_sign
             )
         if choice is None:
             return False
         if self.ball_policy is not None:
-            ctx = ball_context(choice, now_s, self.facing_yaw, self.stance, shift, target_xy)
+            ctx = ball_context(choice, now_s, self.facing_yaw, body, target_xy)
             choice = apply_residual(choice, self.ball_policy.act(ctx[None])[0], self.facing_yaw)
         self.choice = choice
         # Clip time 0 lands `contact_s` before the contact; when that is past, the clip starts part-way.
         seg = Placement(choice.stroke, choice.t_contact_s - choice.stroke.contact_s, choice.yaw, choice.shift)
-        self.reference.play(seg, now_s=now_s)
+        footwork = self._footwork(seg, body, now_s)
+        if footwork is not None:
+            ref.play(footwork, now_s=now_s)
+            ref.play(seg)
+        else:
+            ref.play(seg, now_s=now_s)
         return True
+
+    def _footwork(self, seg: Placement, body: np.ndarray, now_s: float) -> Placement | None:
+        """A side step (shuffle, or crossover for long moves) from the library, sped up to end by the
+        stroke's start, when the stroke starts far to the side of the body; None when none fits."""
+        cfg = self.control.config
+        rot = rot_z(self.facing_yaw)
+        start_root = seg.sample(seg.t0_s)[0][0:3]
+        d = rot.T @ np.array([start_root[0] - body[0], start_root[1] - body[1], 0.0])
+        if (
+            abs(d[1]) < cfg.footwork_min_m
+            or self.reference.current.stroke.clip.skill in self.library.footwork
+        ):
+            return None
+        side = "left" if d[1] > 0 else "right"
+        time_left = seg.t0_s + cfg.footwork_overlap_s - now_s
+        for name in (f"crossover_{side}", f"shuffle_{side}") if abs(d[1]) > 0.6 else (f"shuffle_{side}",):
+            clip_stroke = self.library.footwork.get(name)
+            if clip_stroke is None or time_left <= 0:
+                continue
+            # Only the stepping part (first to last foot-contact change, a few frames either side).
+            changes = np.nonzero(np.any(np.diff(clip_stroke.clip.foot_contact.astype(int), axis=0), axis=1))[
+                0
+            ]
+            if len(changes) == 0:
+                continue
+            first = max(int(changes[0]) - 3, 0)
+            last = min(int(changes[-1]) + 4, clip_stroke.clip.n_frames - 1)
+            speed = max(1.0, (last - first) / clip_stroke.clip.fps / time_left)
+            if speed > cfg.max_footwork_speed:
+                continue
+            fast = time_scaled(clip_stroke, speed)
+            shift = np.array([body[0], body[1], 0.0]) - rot @ fast.clip.qpos[first, 0:3]
+            shift[2] = 0.0
+            return Placement(fast, now_s - first / fast.clip.fps, self.facing_yaw, shift)
+        return None
 
     def plan_serve(self, strike: BallState, target_xy) -> bool:
         """Strike the tossed ball on its way down with a forehand push (the serve)."""
@@ -358,6 +412,7 @@ class SkillController:
         self.next_control_s += self.control_dt_s
         if self.next_control_s < t_s:
             self.next_control_s = t_s + self.control_dt_s
+        self.body_xy = data.qpos[self.p.root_qpos][0:2].copy()
         obs, ref_q, ref_v = self.observe(t_s, data, paddle)
         action = self.policy.act(obs[None])[0]
         if self.mirror is not None:
@@ -402,4 +457,27 @@ def load_controller(path: str | Path | None) -> Policy:
         raise BundleError(
             f"{path}: a {policy.kind!r} bundle; a humanoid player needs a tracking ('imitation') bundle"
         )
+    return policy
+
+
+def load_ball_control(
+    tracker_path: str | Path | None, path: str | Path = DEFAULT_BALL_CONTROL
+) -> Policy | None:
+    """The learned ball-control residual trained with this tracker, or None (analytic ball control only).
+
+    A residual learned on one tracker's errors is wrong for another: the bundle records the sha256 of
+    the tracker it was trained with, and only that tracker gets it.
+    """
+    import hashlib
+
+    path = Path(path)
+    if not path.exists():
+        return None
+    policy = load_bundle(path)
+    if policy.kind != "ball_control":
+        raise BundleError(f"{path}: a {policy.kind!r} bundle where a 'ball_control' one belongs")
+    policy.check_observation(BALL_CONTEXT, who="the ball control")
+    tracker = Path(tracker_path) if tracker_path else DEFAULT_CONTROLLER
+    if hashlib.sha256(tracker.read_bytes()).hexdigest() != policy.manifest.get("tracker_sha256"):
+        return None
     return policy

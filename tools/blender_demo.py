@@ -22,7 +22,7 @@ def main(out: Path) -> int:
     scene = bpy.context.scene
     scene.render.fps = 30
     s = scene.tabletennis
-    s.player_0.kind = "humanoid"  # stands in its ready pose (learned controllers come later)
+    s.player_0.kind = "humanoid"  # plays strokes with the shipped tracking controller
     s.first_server = 1
     s.points = 3
     s.seed = 0

@@ -135,6 +135,43 @@ def imitate(
     }
 
 
+def ball_control(balls: int, tracker: Path, out: Path, seed: int) -> dict:
+    """Train (or, with balls=0, just export) the ball-control residual of `tracker`; bundle in `out`."""
+    from dataclasses import replace
+
+    from sim_backend.skill_player import load_controller
+    from training.ball_control import BallControlConfig, BallControlLearner, export_ball_control
+
+    config = BallControlConfig(seed=seed, balls_per_update=min(256, max(balls, 32)))
+    learner = BallControlLearner(load_controller(tracker), config, out)
+    if balls > learner.balls:
+        learner.config = replace(learner.config, total_balls=balls)
+        history = learner.train()
+    else:
+        history = []
+    path = export_ball_control(learner, out / "ball_control.npz", tracker, " ".join(sys.argv), _commit())
+    last = history[-1] if history else {}
+    return {"bundle": str(path), "balls": learner.balls, "reward": last.get("reward")}
+
+
+def humanoid_sheet(path: Path, tracker: str, points: int = 12, seed: int = 4) -> Path | None:
+    """A match of a floating server against a humanoid on `tracker`: a contact sheet of its strokes."""
+    from sim_backend.match import simulate
+    from sim_backend.settings import MatchSettings, PlayerSpec
+    from training.evaluation.sheet import stroke_sheet
+
+    rec = simulate(
+        MatchSettings(
+            mode="rally", points=points, seed=seed, first_server=0,
+            players=(PlayerSpec("floating"), PlayerSpec("humanoid", controller=tracker)),
+        )
+    )  # fmt: skip
+    try:
+        return stroke_sheet(rec, path)
+    except ValueError:
+        return None
+
+
 def evaluate_skills(
     controllers: list[str], balls: int, hard_balls: int, seed: int, out: Path, motions: Path
 ) -> dict:
@@ -142,12 +179,21 @@ def evaluate_skills(
     from sim_backend.bundle import BundleError
     from sim_backend.motion_clip import load_clip
     from sim_backend.reference import StrokeLibrary
-    from sim_backend.skill_player import DEFAULT_CONTROLLER, load_controller
+    from sim_backend.skill_player import (
+        DEFAULT_BALL_CONTROL,
+        DEFAULT_CONTROLLER,
+        load_ball_control,
+        load_controller,
+    )
     from training.evaluation.report import evaluate_controller, write_report
 
     if balls < 1 or hard_balls < 1:
         raise SystemExit("error: --balls and --hard-balls must be at least 1")
-    pairs = controllers or [f"ours={DEFAULT_CONTROLLER}"]
+    pairs = controllers or (
+        [f"ours={DEFAULT_CONTROLLER}+{DEFAULT_BALL_CONTROL}", f"analytic ball control={DEFAULT_CONTROLLER}"]
+        if DEFAULT_BALL_CONTROL.exists()
+        else [f"ours (analytic ball control)={DEFAULT_CONTROLLER}"]
+    )
     library = StrokeLibrary.load(motions)
     clips = [
         load_clip(motions / e["file"]) for e in json.loads((motions / "manifest.json").read_text())["clips"]
@@ -157,16 +203,24 @@ def evaluate_skills(
         name, sep, path = pair.partition("=")
         if not sep:
             name, path = Path(pair).stem, pair
+        path, plus, ball_path = path.partition("+")
         try:
             policy = load_controller(path)
+            ball = None
+            if plus:
+                ball = load_ball_control(path, ball_path)
+                if ball is None:
+                    raise BundleError(f"{ball_path}: missing, or trained with another tracker than {path}")
         except BundleError as e:
             raise SystemExit(f"error: --controller {pair}: {e}") from None
-        print(f"evaluating {name} ({path}) on {balls} + {hard_balls} balls", file=sys.stderr, flush=True)
-        results.append(evaluate_controller(name, policy, library, clips, balls, hard_balls, seed))
+        print(f"evaluating {name} ({pair}) on {balls} + {hard_balls} balls", file=sys.stderr, flush=True)
+        results.append(evaluate_controller(name, policy, library, clips, balls, hard_balls, seed, ball))
     js, md = write_report(results, out)
+    sheet = humanoid_sheet(out / "humanoid_strokes.png", pairs[0].partition("=")[2].partition("+")[0])
     return {
         "json": str(js),
         "markdown": str(md),
+        "sheet": str(sheet),
         "results": [{k: r[k] for k in ("name", "training_balls", "hard_balls")} for r in results],
     }
 
@@ -199,13 +253,23 @@ def main() -> None:
     im.add_argument(
         "--set", nargs="*", default=[], metavar="KEY=VALUE", help="ImitationLearnerConfig settings"
     )
+    bc = sub.add_parser(
+        "ball-control", help="learn the ball-control residual in the drill (PPO, one step per ball)"
+    )
+    bc.add_argument(
+        "--balls", type=int, default=12_000, help="balls to train on (0: export the run's checkpoint)"
+    )
+    bc.add_argument("--tracker", default="presets/controllers/tracker.npz")
+    bc.add_argument("--out", default="runs/ball_control")
+    bc.add_argument("--seed", type=int, default=0)
     ev = sub.add_parser(
         "evaluate-skills",
         help="the skill level's drill and metrics -> docs/results/skills.md and skills.json",
     )
     ev.add_argument(
-        "--controller", action="append", default=[], metavar="NAME=BUNDLE",
-        help="a tracking bundle to evaluate (repeatable); default: the shipped presets/controllers/tracker.npz",
+        "--controller", action="append", default=[], metavar="NAME=TRACKER[+BALL_CONTROL]",
+        help="a tracking bundle, optionally with a ball-control bundle, to evaluate (repeatable); default: the "
+        "shipped tracker with and without the shipped ball control",
     )  # fmt: skip
     ev.add_argument("--balls", type=int, default=1000, help="balls from the training distribution")
     ev.add_argument("--hard-balls", type=int, default=1000, help="balls from the hard distribution")
@@ -218,7 +282,15 @@ def main() -> None:
     s.add_argument("--envs", type=int, default=32)
     s.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
-    if args.command == "evaluate-skills":
+    if args.command == "skill-level":
+        from training.pipeline import skill_level
+
+        result = skill_level(Path(args.out), args.clip_samples, args.sequence_samples, args.balls, args.eval_balls,
+                             args.install, envs=args.envs)  # fmt: skip
+        print(json.dumps(result, default=str))
+    elif args.command == "ball-control":
+        print(json.dumps(ball_control(args.balls, Path(args.tracker), Path(args.out), args.seed)))
+    elif args.command == "evaluate-skills":
         print(
             json.dumps(
                 evaluate_skills(

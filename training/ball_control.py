@@ -231,3 +231,30 @@ class BallControlLearner:
                 vl += value_loss.item()
                 k += 1
         return {"policy_loss": pl / k, "value_loss": vl / k}
+
+
+def export_ball_control(
+    learner: BallControlLearner, path: str | Path, tracker_path: str | Path, command: str, commit: str
+) -> Path:
+    """The learned residual as a `ball_control` bundle, tied to the tracker it was trained with (its sha256)."""
+    import hashlib
+
+    from training.export import export_actor
+
+    manifest = {
+        "name": "ball_control",
+        "kind": "ball_control",
+        "skill": None,
+        "control_hz": 30.0,
+        "residual_scale": [0.15, 0.15, 0.2, 0.08],
+        "tracker_sha256": hashlib.sha256(Path(tracker_path).read_bytes()).hexdigest(),
+        "provenance": {
+            "command": command,
+            "config": asdict(learner.config),
+            "commit": commit,
+            "balls": learner.balls,
+            "wall_clock_s": learner.wall_s,
+            "tracker": str(tracker_path),
+        },
+    }
+    return export_actor(path, learner.policy, learner.normalizer, BALL_CONTEXT, BALL_ACTION, manifest)

@@ -410,7 +410,9 @@ def test_humanoid_players_are_recorded(tmp_path: Path, players) -> None:
             pelvis = rec.body_pos[i, :, names.index("pelvis")]
             if spec.controller == "none":
                 # Held in the ready pose under PD control, nobody falls.
-                assert pelvis[:, 2].min() > 0.75, f"player {i} fell: pelvis down to {pelvis[:, 2].min():.2f} m"
+                assert pelvis[:, 2].min() > 0.75, (
+                    f"player {i} fell: pelvis down to {pelvis[:, 2].min():.2f} m"
+                )
             # The free root (7 of the 38) is the pelvis.
             np.testing.assert_allclose(rec.qpos[i][:, 0:3], pelvis, atol=1e-6)
             # The paddle stays in the playing hand.

@@ -94,7 +94,9 @@ def test_the_tracking_law_leads_by_kv_over_kp_and_clips_to_the_joint_range():
     f = config.height_m / REFERENCE_HEIGHT_M
     g = PD_GAINS["shoulder"]
     # kp scales with f^4 and kv with f^4.5 (humanoid.PdGains.scaled): the lead is kv/kp * sqrt(f).
-    assert math.isclose(law.lead_s[shoulder], g.kv_nms_per_rad / g.kp_nm_per_rad * math.sqrt(f), rel_tol=1e-12)
+    assert math.isclose(
+        law.lead_s[shoulder], g.kv_nms_per_rad / g.kp_nm_per_rad * math.sqrt(f), rel_tol=1e-12
+    )
     ranges = joint_ranges_rad(config)
     ref = ranges.mean(axis=1)
     vel = np.zeros(31)
@@ -204,7 +206,10 @@ def test_other_players_get_mirrored_or_scaled_strokes_whose_kinematics_agree(con
                 assert np.allclose(b.contact_vel, a.contact_vel * [1, -1, 1])
             else:
                 x0 = a.clip.qpos[0, 0]
-                assert np.allclose(b.contact_pos, [x0 + f * (a.contact_pos[0] - x0), f * a.contact_pos[1], f * a.contact_pos[2]])
+                assert np.allclose(
+                    b.contact_pos,
+                    [x0 + f * (a.contact_pos[0] - x0), f * a.contact_pos[1], f * a.contact_pos[2]],
+                )
 
 
 def test_a_left_hander_sees_exactly_what_the_right_hander_would_in_the_mirror():

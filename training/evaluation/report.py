@@ -103,16 +103,23 @@ def evaluate_controller(
     balls: int,
     hard_balls: int,
     seed: int,
+    ball_policy: Policy | None = None,
 ) -> dict:
     disc = TestDiscriminators(clips)
 
     def make(group, physics):
-        return SkillController(policy, library, physics, 0, group.world.players[0], 0.0)
+        c = SkillController(policy, library, physics, 0, group.world.players[0], 0.0)
+        c.ball_policy = ball_policy
+        return c
 
     out = {
         "name": name,
         "bundle": policy.manifest.get("name"),
+        "ball_control": "learned residual" if ball_policy is not None else "analytic",
         "provenance": policy.manifest.get("provenance", {}),
+        "ball_control_provenance": ball_policy.manifest.get("provenance")
+        if ball_policy is not None
+        else None,
     }
     for key, spec, n in (("training_balls", LaunchSpec(), balls), ("hard_balls", HARD_LAUNCH, hard_balls)):
         start = time.perf_counter()

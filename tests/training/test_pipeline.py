@@ -1,0 +1,33 @@
+"""The one-command skill level at toy sizes: every stage runs, writes its bundle, and a re-run resumes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from sim_backend.bundle import load_bundle
+from sim_backend.skill_player import load_ball_control
+from training.pipeline import skill_level
+
+
+def test_the_skill_level_pipeline_runs_every_stage_and_skips_finished_ones(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(Path(__file__).resolve().parents[2])
+    out = tmp_path / "sl"
+    log = skill_level(out, clip_samples=2048, sequence_samples=1024, balls=32, eval_balls=12, envs=8)
+    tracker = load_bundle(out / "tracker" / "imitation_universal.npz")
+    assert tracker.kind == "imitation" and tracker.manifest["velocity_feedforward"] is True
+    # Both tracker stages are recorded launches of the one run directory.
+    assert len(tracker.manifest["provenance"]["launches"]) == 2
+    assert tracker.manifest["provenance"]["samples"] >= 3072
+    ball = load_ball_control(out / "tracker" / "imitation_universal.npz", out / "ball_control" / "ball_control.npz")
+    assert ball is not None and ball.manifest["provenance"]["balls"] >= 32
+    report = json.loads((out / "results" / "skills.json").read_text())
+    names = [r["name"] for r in report["results"]]
+    assert names == ["ours", "analytic ball control"]
+    for r in report["results"]:
+        assert r["training_balls"]["balls"] == 12 and r["hard_balls"]["balls"] == 12
+    # Interrupted or not, a second call finds every stage done and changes nothing.
+    before = (out / "results" / "skills.json").read_bytes()
+    again = skill_level(out, clip_samples=2048, sequence_samples=1024, balls=32, eval_balls=12, envs=8)
+    assert again == json.loads(json.dumps(log, default=str))
+    assert (out / "results" / "skills.json").read_bytes() == before

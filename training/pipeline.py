@@ -1,0 +1,98 @@
+"""`python -m training skill-level`: the whole skill level from scratch, in stages that resume.
+
+1. tracker, clip mode: the universal tracking policy on every stroke and footwork clip
+   (reference state initialisation, velocity feed-forward PD, tracking + style rewards);
+2. tracker, sequence mode: the same run continued on chained, shifted and rotated clips, as the
+   runtime plays them;
+3. ball control: the residual on the analytic stroke choice, in the drill;
+4. the presets: both bundles copied into presets/controllers/ (with --install);
+5. evaluate-skills: docs/results/skills.md and skills.json.
+
+Each stage runs in its own directory under `--out` and resumes from its checkpoint; a finished
+stage leaves a `done.json` and is skipped on the next call, so an interrupted pipeline is re-run
+with the same command. At the defaults it takes about 1.5 h on two CPU cores.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from sim_backend.atomic import atomic_write
+
+
+def _stage(out: Path, name: str, run) -> dict:
+    done = out / name / "done.json"
+    if done.exists():
+        print(f"[skill-level] {name}: done earlier, skipped", file=sys.stderr, flush=True)
+        return json.loads(done.read_text())
+    print(f"[skill-level] {name}: starting", file=sys.stderr, flush=True)
+    start = time.perf_counter()
+    result = run()
+    result = {"result": result, "wall_s": round(time.perf_counter() - start, 1)}
+    done.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_write(done) as tmp:
+        tmp.write_text(json.dumps(result, indent=1, default=str))
+    return result
+
+
+def skill_level(
+    out: Path,
+    clip_samples: int = 4_000_000,
+    sequence_samples: int = 2_000_000,
+    balls: int = 12_000,
+    eval_balls: int = 1000,
+    install: bool = False,
+    motions: Path = Path("presets/motions"),
+    envs: int = 64,
+) -> dict:
+    from training.__main__ import ball_control, evaluate_skills, imitate
+
+    out.mkdir(parents=True, exist_ok=True)
+    tracker_dir = out / "tracker"
+    common = ["style_lr=2e-5", "gradient_penalty=10", "env.paddle_weight=0.2"]
+    log = {}
+    log["tracker_clips"] = _stage(
+        out,
+        "tracker_clips",
+        lambda: imitate("universal", clip_samples, tracker_dir, envs, 0, motions, common),
+    )
+    log["tracker_sequence"] = _stage(
+        out,
+        "tracker_sequence",
+        lambda: imitate(
+            "universal",
+            clip_samples + sequence_samples,
+            tracker_dir,
+            envs,
+            0,
+            motions,
+            [*common, "env.sequence=true"],
+        ),
+    )
+    tracker = tracker_dir / "imitation_universal.npz"
+    ball_dir = out / "ball_control"
+    log["ball_control"] = _stage(out, "ball_control", lambda: ball_control(balls, tracker, ball_dir, 0))
+    ball = ball_dir / "ball_control.npz"
+    if install:
+        presets = Path(__file__).resolve().parents[1] / "presets" / "controllers"
+        for src, name in ((tracker, "tracker.npz"), (ball, "ball_control.npz")):
+            with atomic_write(presets / name) as tmp:
+                shutil.copyfile(src, tmp)
+        tracker, ball = presets / "tracker.npz", presets / "ball_control.npz"
+    log["evaluate"] = _stage(
+        out,
+        "evaluate",
+        lambda: evaluate_skills(
+            [f"ours={tracker}+{ball}", f"analytic ball control={tracker}"],
+            eval_balls,
+            eval_balls,
+            0,
+            Path("docs/results") if install else out / "results",
+            motions,
+        ),
+    )
+    return log
