@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import bpy
@@ -125,8 +124,12 @@ class TABLETENNIS_OT_export_usd(bpy.types.Operator):
         return {"FINISHED"}
 
 
-def skill_clip(rec, hit_index: int) -> dict[str, np.ndarray]:
-    """Arrays of a skill clip (docs/motions.md's fields) around the `hit_index`-th hit of a humanoid."""
+def skill_clip(rec, hit_index: int) -> tuple[dict, np.ndarray]:
+    """The clip writer's request and qpos (T, 38) for a humanoid's stroke around the `hit_index`-th hit.
+
+    A player on the +x side is turned half a turn into the library's frame (player 0's, facing +x);
+    clip_writer recentres it on player 0's stance.
+    """
     hits = [e for e in rec.events if e["kind"] == "hit"]
     if not 0 <= hit_index < len(hits):
         raise ValueError(f"hit {hit_index}: the recording has {len(hits)} hits")
@@ -135,32 +138,37 @@ def skill_clip(rec, hit_index: int) -> dict[str, np.ndarray]:
     info = rec.meta["players"][player]
     if info["kind"] != "humanoid":
         raise ValueError(f"hit {hit_index} was played by a {info['kind']} player: only humanoids make clips")
+    if not hit.get("skill"):
+        raise ValueError(
+            f"hit {hit_index} has no skill (a serve or an unlabelled shot): nothing to label the clip with"
+        )
     before, after = CLIP_WINDOW_S
     keep = (rec.time >= hit["t"] - before) & (rec.time <= hit["t"] + after)
     frames = np.flatnonzero(keep)
     contact = int(np.argmin(np.abs(rec.time[frames] - hit["t"])))
-    meta = {
-        "source": "Table Tennis Sim add-on: clip cut from a recording",
-        "hit": hit,
+    qpos = np.array(rec.qpos[player][frames], dtype=float)
+    if player == 1:
+        qpos[:, 0:2] *= -1.0  # a half turn about z: (x, y) -> (-x, -y), (w, x, y, z) -> (-z, -y, x, w)
+        w, x, y, z = qpos[:, 3].copy(), qpos[:, 4].copy(), qpos[:, 5].copy(), qpos[:, 6].copy()
+        qpos[:, 3], qpos[:, 4], qpos[:, 5], qpos[:, 6] = -z, -y, x, w
+    request = {
+        "fps": float(rec.meta["rate_hz"]),
+        "skill": hit["skill"],
         "handedness": info["handedness"],
-        "joint_names": info["joint_names"],
-        "body_names": info["body_names"],
-        "recording_meta": {k: rec.meta[k] for k in ("seed", "settings", "versions", "created_utc")},
+        "height_m": float(info.get("height_m", 1.75)),
+        "joint_names": list(info["joint_names"][1:]),
+        "contact_frame": contact,
+        "recentre": True,
+        "source": {
+            "recording": {k: rec.meta[k] for k in ("seed", "versions", "created_utc") if k in rec.meta},
+            "hit": {k: hit[k] for k in ("t", "player", "skill", "target") if k in hit},
+        },
     }
-    return {
-        "fps": np.float64(rec.meta["rate_hz"]),
-        "qpos": rec.qpos[player][frames],
-        "body_pos": rec.body_pos[player, frames],
-        "paddle_pos": rec.paddle_pos[player, frames],
-        "paddle_vel": rec.paddle_vel[player, frames],
-        "skill": np.str_(hit.get("skill") or ""),
-        "contact_frame": np.int64(contact),
-        "meta": np.str_(json.dumps(meta)),
-    }
+    return request, qpos
 
 
 class TABLETENNIS_OT_export_clip(bpy.types.Operator):
-    """Write a humanoid's stroke around one hit as a motion clip (.npz) for the training library"""
+    """Write a humanoid's simulated stroke around one hit as a clip of the motion library (.npz)"""
 
     bl_idname = "tabletennis.export_clip"
     bl_label = "Export Skill Clip"
@@ -174,18 +182,24 @@ class TABLETENNIS_OT_export_clip(bpy.types.Operator):
     )
 
     def execute(self, context):
-        from sim_backend.atomic import atomic_write
-
+        settings = context.scene.tabletennis
         try:
-            clip = skill_clip(load_recording(recording_path(context.scene.tabletennis)), self.hit_index)
+            request, qpos = skill_clip(load_recording(recording_path(settings)), self.hit_index)
+            path = Path(bpy.path.abspath(self.filepath))
+            request["name"] = path.stem
+            preferences = prefs.preferences(context)
+            ensure_sim_backend()
+            if bpy.app.background and (preferences is None or preferences.background_in_process):
+                notes = clip_writer.write_clip(request, qpos, path)
+            else:
+                notes = clip_writer.write_clip_in_child(request, qpos, path, worker.child_environment())
         except (OSError, ValueError) as e:
-            self.report({"ERROR"}, str(e))
+            settings.status = f"Clip not written: {e}"
+            self.report({"ERROR"}, settings.status)
             return {"CANCELLED"}
-        path = Path(bpy.path.abspath(self.filepath))
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with atomic_write(path, suffix=".npz") as tmp, open(tmp, "wb") as f:
-            np.savez(f, **clip)
-        context.scene.tabletennis.status = f"Wrote clip {path}"
+        for note in notes:
+            self.report({"WARNING"}, note)
+        settings.status = f"Wrote clip {path} ({len(qpos)} frames)"
         return {"FINISHED"}
 
 

@@ -54,6 +54,7 @@ class BallControlConfig:
     height_weight: float = 4.0  # cost of a metre of contact-height mismatch against a metre of shift
     min_hit_height_m: float = 0.80
     max_late_s: float = 0.3
+    max_serve_move_m: float = 0.3
     footwork_min_m: float = 0.15  # side steps for strokes that start further than this to the side
     footwork_overlap_s: float = 0.2  # the step may run this far into the stroke clip's ready phase
     max_footwork_speed: float = 1.8  # footwork clips play at most this much faster than captured
@@ -221,6 +222,62 @@ class BallControl:
         shift = Placement.at_contact(stroke, s.t_s, np.asarray(s.pos), yaw).shift
         return StrokeChoice(sk, stroke, s.t_s, s, yaw, shift, landing_xy)
 
+    def choose_serve(
+        self,
+        states: Sequence[BallState],
+        now_s: float,
+        facing_yaw: float,
+        body_xy: np.ndarray,
+        side: int,
+        target_xy,
+    ) -> StrokeChoice | None:
+        """A serve: every fourth variation of the four drives and pushes, a few contact times and aims;
+        the one whose predicted ball bounces on `side`'s court and then nearest `target_xy` on the other."""
+        rot = rot_z(facing_yaw)
+        body = np.array([body_xy[0], body_xy[1], 0.0])
+        best = None
+        own = 0 if side == 0 else 1
+        for sk in ("backhand_push", "forehand_push", "backhand_drive", "forehand_drive"):
+            for stroke in self.library.strokes[sk][::4]:
+                for s in states:
+                    if s.t_s - now_s - stroke.contact_s < -self.config.max_late_s:
+                        continue
+                    b = np.asarray(s.pos)
+                    start_root = rot @ stroke.clip.qpos[0, 0:3] + b - rot @ stroke.contact_pos
+                    move = float(np.hypot(start_root[0] - body[0], start_root[1] - body[1]))
+                    # The server stands still (the toss is too short a time to step).
+                    if move > self.config.max_serve_move_m:
+                        continue
+                    for d in np.linspace(-self.config.max_aim_yaw_rad, self.config.max_aim_yaw_rad, 7):
+                        yaw = facing_yaw + float(d)
+                        r = rot_z(yaw)
+                        normal, vel = r @ stroke.contact_normal, r @ stroke.contact_vel
+                        if np.dot(np.asarray(s.vel) - vel, normal) > 0:
+                            normal = -normal
+                        imp = racket.hit(s.vel, s.spin, tuple(normal), tuple(vel), self.physics.paddle_restitution,
+                                         self.physics.paddle_friction)  # fmt: skip
+                        flight = predict(BallState(s.t_s, s.pos, imp.vel_out, imp.spin_out), self.physics,
+                                         duration_s=1.5, dt_s=0.01, max_bounces=2)  # fmt: skip
+                        bounces = flight.bounces
+                        if len(bounces) < 2 or bounces[0].side != own or bounces[1].side == own:
+                            continue
+                        if flight.net_clearance_m is None or flight.net_clearance_m <= 0:
+                            continue
+                        land = bounces[1].state.pos
+                        err = (
+                            0.0
+                            if target_xy is None
+                            else math.hypot(land[0] - target_xy[0], land[1] - target_xy[1])
+                        )
+                        cost = err + move + 0.5 * abs(s.pos[2] - (r @ stroke.contact_pos)[2])
+                        if best is None or cost < best[0]:
+                            best = (cost, sk, stroke, s, yaw, (land[0], land[1]))
+        if best is None:
+            return None
+        _, sk, stroke, s, yaw, land = best
+        shift = Placement.at_contact(stroke, s.t_s, np.asarray(s.pos), yaw).shift
+        return StrokeChoice(sk, stroke, s.t_s, s, yaw, shift, land)
+
     def _aim(
         self, stroke: Stroke, at: BallState, facing_yaw: float, target_xy
     ) -> tuple[float, tuple[float, float] | None]:
@@ -381,9 +438,20 @@ class SkillController:
         return None
 
     def plan_serve(self, strike: BallState, target_xy) -> bool:
-        """Strike the tossed ball on its way down with a forehand push (the serve)."""
-        pred = predict(strike, self.control.physics, duration_s=0.2, max_bounces=0)
-        return self._schedule(pred.states, strike.t_s - 0.6, None, "forehand_push")
+        """Strike the tossed ball on its way down so that it bounces on the own court, then on the
+        opponent's near `target_xy` (a legal serve): the stroke, contact time and aim are searched
+        with the racket model and the flight predictor."""
+        now = max(self.next_control_s - self.control_dt_s, 0.0)
+        body = self.body_xy if self.body_xy is not None else self.reference.sample(now)[0][0:2]
+        pred = predict(strike, self.control.physics, duration_s=0.12, max_bounces=0)
+        choice = self.control.choose_serve(pred.states[::3], now, self.facing_yaw, body, self.side, target_xy)
+        if choice is None:
+            return False
+        self.reference.cancel_pending(now)
+        self.choice = choice
+        seg = Placement(choice.stroke, choice.t_contact_s - choice.stroke.contact_s, choice.yaw, choice.shift)
+        self.reference.play(seg, now_s=now)
+        return True
 
     def observe(self, t_s: float, data: mujoco.MjData, paddle) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The policy's input (observation and latent) and the reference (qpos, qvel) of the next tick.

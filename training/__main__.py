@@ -215,7 +215,19 @@ def evaluate_skills(
             raise SystemExit(f"error: --controller {pair}: {e}") from None
         print(f"evaluating {name} ({pair}) on {balls} + {hard_balls} balls", file=sys.stderr, flush=True)
         results.append(evaluate_controller(name, policy, library, clips, balls, hard_balls, seed, ball))
-    js, md = write_report(results, out)
+    notes = []
+    controllers_dir = DEFAULT_CONTROLLER.parent
+    if not (controllers_dir / "mixer.npz").exists():
+        notes.append(
+            "- No mixer is trained yet, so there is no blend-weight figure (the paper's Figure 8) and no "
+            "explicit-transition (ET) baseline to set against it."
+        )
+    if not (controllers_dir / "baseline_universal_task.npz").exists():
+        notes.append(
+            "- The ASE-style baseline (one universal latent policy with a task policy on top) is not trained yet."
+        )
+    notes_text = ("## Not in this report\n\n" + "\n".join(notes)) if notes else ""
+    js, md = write_report(results, out, notes_text)
     sheet = humanoid_sheet(out / "humanoid_strokes.png", pairs[0].partition("=")[2].partition("+")[0])
     return {
         "json": str(js),

@@ -5,8 +5,9 @@
 2. tracker, sequence mode: the same run continued on chained, shifted and rotated clips, as the
    runtime plays them;
 3. ball control: the residual on the analytic stroke choice, in the drill;
-4. the presets: both bundles copied into presets/controllers/ (with --install);
-5. evaluate-skills: docs/results/skills.md and skills.json.
+4. evaluate-skills: the drill's report for the tracker with and without the learned residual;
+5. with --install: the tracker (and the residual, where the drill says it helps) copied into
+   presets/controllers/, the report into docs/results/.
 
 Each stage runs in its own directory under `--out` and resumes from its checkpoint; a finished
 stage leaves a `done.json` and is skipped on the next call, so an interrupted pipeline is re-run
@@ -77,12 +78,7 @@ def skill_level(
     ball_dir = out / "ball_control"
     log["ball_control"] = _stage(out, "ball_control", lambda: ball_control(balls, tracker, ball_dir, 0))
     ball = ball_dir / "ball_control.npz"
-    if install:
-        presets = Path(__file__).resolve().parents[1] / "presets" / "controllers"
-        for src, name in ((tracker, "tracker.npz"), (ball, "ball_control.npz")):
-            with atomic_write(presets / name) as tmp:
-                shutil.copyfile(src, tmp)
-        tracker, ball = presets / "tracker.npz", presets / "ball_control.npz"
+    results = out / "results"
     log["evaluate"] = _stage(
         out,
         "evaluate",
@@ -91,8 +87,30 @@ def skill_level(
             eval_balls,
             eval_balls,
             0,
-            Path("docs/results") if install else out / "results",
+            results,
             motions,
         ),
     )
+    if install:
+        # The learned residual ships only where the drill says it helps (more good returns, then contacts).
+        report = json.loads((results / "skills.json").read_text())["results"]
+        score = [
+            (r["training_balls"]["good_returns"], r["training_balls"]["paddle_contacts"]) for r in report
+        ]
+        presets = Path(__file__).resolve().parents[1] / "presets" / "controllers"
+        copies = [(tracker, presets / "tracker.npz")]
+        if score[0] > score[1]:
+            copies.append((ball, presets / "ball_control.npz"))
+        else:
+            (presets / "ball_control.npz").unlink(missing_ok=True)
+        docs = Path(__file__).resolve().parents[1] / "docs" / "results"
+        copies += [
+            (results / n, docs / n)
+            for n in ("skills.json", "skills.md", "humanoid_strokes.png")
+            if (results / n).exists()
+        ]
+        for src, dst in copies:
+            with atomic_write(dst) as tmp:
+                shutil.copyfile(src, tmp)
+        log["installed"] = [str(d) for _, d in copies]
     return log

@@ -82,6 +82,16 @@ def humanoid_recording(installed: Path, tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="session")
+def playing_humanoid_recording(installed: Path, tmp_path_factory) -> Path:
+    """Player 0 a humanoid with the shipped controller, served at by a floating paddle (it hits once)."""
+    bpy.ops.wm.read_homefile(use_empty=True)
+    path = tmp_path_factory.mktemp("rec") / "playing.npz"
+    return simulate_file(
+        bpy.context.scene, path, p0_kind="humanoid", p0_height_m=1.75, first_server=1, points=3, seed=2
+    )
+
+
+@pytest.fixture(scope="session")
 def rally_recording(installed: Path, tmp_path_factory) -> Path:
     """Two floating players: rallies full of hits and bounces."""
     bpy.ops.wm.read_homefile(use_empty=True)

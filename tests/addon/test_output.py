@@ -94,3 +94,28 @@ def test_clip_export_refuses_a_floating_players_hit(scene, rally_recording: Path
     with pytest.raises(RuntimeError, match="hit 0 was played by a floating player"):
         bpy.ops.tabletennis.export_clip(hit_index=0, filepath=str(tmp_path / "clip.npz"))
     assert not (tmp_path / "clip.npz").exists()
+
+
+def test_clip_export_writes_a_library_clip_of_a_simulated_humanoid_stroke(
+    scene, playing_humanoid_recording: Path, tmp_path: Path
+) -> None:
+    import importlib
+
+    rec = load(playing_humanoid_recording)
+    hits = [e for e in rec.events if e["kind"] == "hit"]
+    mine = [i for i, e in enumerate(hits) if e["player"] == 0 and e.get("skill")]
+    assert mine, "the humanoid touched no ball in this recording"
+    scene.tabletennis.recording_path = str(playing_humanoid_recording)
+    out = tmp_path / "stroke.npz"
+    assert bpy.ops.tabletennis.export_clip(hit_index=mine[0], filepath=str(out)) == {"FINISHED"}
+    clip = importlib.import_module("sim_backend.motion_clip").load_clip(out)  # the library's own reader
+    hit = hits[mine[0]]
+    assert clip.skill == hit["skill"] and clip.fps == rec.meta["rate_hz"]
+    # The clip is recentred on player 0's stance; its forward kinematics puts the paddle at the
+    # contact frame where the recording's paddle sensor had it, moved by the same shift.
+    stance_x = importlib.import_module("sim_backend.body_world").stance_x_m(0)
+    window = np.flatnonzero((rec.time >= hit["t"] - 0.6) & (rec.time <= hit["t"] + 0.4))
+    frame = window[clip.contact_frame]
+    shift = rec.qpos[0][window[0], 0:2] - np.array([stance_x, 0.0])
+    expected = rec.paddle_pos[0, frame] - np.array([*shift, 0.0])
+    np.testing.assert_allclose(clip.paddle_pos[clip.contact_frame], expected, atol=1e-4)
