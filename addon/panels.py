@@ -124,6 +124,14 @@ class TABLETENNIS_PT_shots(_Panel, bpy.types.Panel):
             box.label(text=line, icon="ERROR")
         if settings.shots:
             layout.label(text="Drag the target empties on the table; Simulate reads where they are.")
+        box = layout.box()
+        box.label(text="Serve")
+        box.prop(settings, "toss_height_m")
+        box.row().prop(settings, "serve_target", expand=True)
+        if settings.serve_target == "FIXED":
+            col = box.column(align=True)
+            col.prop(settings, "serve_depth_m")
+            col.prop(settings, "serve_y_m")
 
 
 class TABLETENNIS_PT_bake(_Panel, bpy.types.Panel):

@@ -231,6 +231,39 @@ class TTS_Settings(bpy.types.PropertyGroup):
     first_server: IntProperty(
         name="First server", description="Which player serves first", default=0, min=0, max=1
     )
+    serve_target: EnumProperty(
+        name="Serve target",
+        description="Where serves land on the receiver's court",
+        items=(
+            ("RANDOM", "Random", "Each serve lands at a random point 0.6-1.1 m from the net"),
+            ("FIXED", "Fixed", "Every serve aims at the depth and side set below, from the receiver's view"),
+        ),
+        default="RANDOM",
+    )
+    serve_depth_m: FloatProperty(
+        name="Depth",
+        description="How far from the net serves land on the receiver's court",
+        default=0.8,
+        min=0.2,
+        max=1.3,
+        unit="LENGTH",
+    )
+    serve_y_m: FloatProperty(
+        name="Side",
+        description="How far to the receiver's left serves land (negative: to the receiver's right)",
+        default=0.0,
+        min=-0.7,
+        max=0.7,
+        unit="LENGTH",
+    )
+    toss_height_m: FloatProperty(
+        name="Toss height",
+        description="How high the server tosses the ball above the hand (the rules ask for at least 16 cm)",
+        default=0.2936,
+        min=0.16,
+        max=1.0,
+        unit="LENGTH",
+    )
     player_0: PointerProperty(
         type=TTS_PlayerSettings, name="Player 0", description="The player at negative x"
     )
@@ -364,6 +397,9 @@ def settings_request(settings: TTS_Settings) -> dict:
         "seed": settings.seed,
         "rate_hz": settings.rate_hz,
         "first_server": settings.first_server,
+        "serve_depth_m": round(settings.serve_depth_m, 4) if settings.serve_target == "FIXED" else None,
+        "serve_y_m": round(settings.serve_y_m, 4) if settings.serve_target == "FIXED" else None,
+        "toss_height_m": round(settings.toss_height_m, 4),
         "players": [
             {
                 "kind": p.kind,

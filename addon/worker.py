@@ -21,9 +21,13 @@ from typing import Any
 EXTENSION_ROOT = Path(__file__).resolve().parents[1]
 
 
+def _optional_float(value) -> float | None:
+    return None if value is None else float(value)
+
+
 def match_settings(request: dict[str, Any]):
     """A `MatchSettings` from the plain dict the add-on writes (see props.settings_request)."""
-    from sim_backend.settings import MatchSettings, PlayerSpec, Shot
+    from sim_backend.settings import DEFAULT_TOSS_HEIGHT_M, MatchSettings, PlayerSpec, Shot
 
     players = tuple(
         PlayerSpec(
@@ -48,6 +52,9 @@ def match_settings(request: dict[str, Any]):
         players=players,
         shots=shots,
         first_server=int(request.get("first_server", 0)),
+        serve_depth_m=_optional_float(request.get("serve_depth_m")),
+        serve_y_m=_optional_float(request.get("serve_y_m")),
+        toss_height_m=float(request.get("toss_height_m", DEFAULT_TOSS_HEIGHT_M)),
         rate_hz=float(request["rate_hz"]),
     )
 

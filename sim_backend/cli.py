@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from sim_backend.recording import RecordingError, load_recording, save_recording
-from sim_backend.settings import MatchSettings, PlayerSpec, SettingsError, load_shots
+from sim_backend.settings import DEFAULT_TOSS_HEIGHT_M, MatchSettings, PlayerSpec, SettingsError, load_shots
 
 
 class ProgressBar:
@@ -66,6 +66,9 @@ def _settings(args: argparse.Namespace) -> MatchSettings:
         players=players,
         shots=shots,
         first_server=args.first_server,
+        serve_depth_m=getattr(args, "serve_depth", None),
+        serve_y_m=getattr(args, "serve_y", None),
+        toss_height_m=getattr(args, "toss_height", None) or DEFAULT_TOSS_HEIGHT_M,
     )
 
 
@@ -161,6 +164,15 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--seed", type=int, default=0)
     sim.add_argument("--players", default="floating,floating", help="two player kinds: floating or humanoid")
     sim.add_argument("--shots", help="JSON shot list: skill and target per shot")
+    sim.add_argument(
+        "--serve-depth", type=float, help="serves land this far from the net (m); default random"
+    )
+    sim.add_argument(
+        "--serve-y", type=float, help="... and this far to the receiver's left (m); default random"
+    )
+    sim.add_argument(
+        "--toss-height", type=float, default=0.3, help="serve toss height above the hand (m, >= 0.16)"
+    )
     sim.add_argument(
         "--controller",
         default="",

@@ -15,7 +15,7 @@ import numpy as np
 
 from sim_backend import quat
 from sim_backend.ball_world import BallWorld
-from sim_backend.dimensions import TABLE
+from sim_backend.dimensions import GRAVITY_MPS2, TABLE
 from sim_backend.flight import Aero, BallState, predict
 from sim_backend.planner import RacketPlanner, side_sign
 from sim_backend.players import PlayerRuntime, make_players
@@ -28,7 +28,6 @@ from sim_backend.skills import SKILL_STYLES, SKILLS
 Progress = Callable[[float, str], None]
 
 TOSS_HOLD_S = 0.4
-TOSS_SPEED_MPS = 2.4
 
 
 class Cancelled(Exception):
@@ -91,9 +90,14 @@ class TargetPicker:
         self.unplayed.clear()
 
 
-def _serve_target(rng: np.random.Generator, server: int) -> tuple[float, float]:
-    sign = -side_sign(server)
-    return (sign * rng.uniform(0.6, 1.1), rng.uniform(-0.45, 0.45))
+def _serve_target(rng: np.random.Generator, server: int, settings: MatchSettings) -> tuple[float, float]:
+    """Where a serve should land: the settings' point in the receiver's view, or a random one."""
+    sign = -side_sign(server)  # the receiver's half
+    depth = rng.uniform(0.6, 1.1) if settings.serve_depth_m is None else settings.serve_depth_m
+    if settings.serve_y_m is None:
+        return (sign * depth, rng.uniform(-0.45, 0.45))
+    # The receiver at -x faces +x, its left is +y; the receiver at +x faces -x, its left is -y.
+    return (sign * depth, settings.serve_y_m if sign < 0 else -settings.serve_y_m)
 
 
 def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recording:
@@ -261,14 +265,16 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
             step_frame()
         holding = False
         world.set_ball([0], toss_pos, (0, 0, 0))
-        world.set_ball([0], toss_pos, (0, 0, TOSS_SPEED_MPS))
+        toss_speed = math.sqrt(2.0 * GRAVITY_MPS2 * settings.toss_height_m)
+        world.set_ball([0], toss_pos, (0, 0, toss_speed))
         referee.serve(t)
         _plan_serve(
             players[server],
             server,
-            BallState(t, tuple(toss_pos), (0.0, 0.0, TOSS_SPEED_MPS), (0, 0, 0)),
+            BallState(t, tuple(toss_pos), (0.0, 0.0, toss_speed), (0, 0, 0)),
             rng,
             aero,
+            settings,
         )
         start = t
         while referee.in_play:
@@ -297,13 +303,18 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
 
 
 def _plan_serve(
-    player: PlayerRuntime, server: int, toss: BallState, rng: np.random.Generator, aero: Aero
+    player: PlayerRuntime,
+    server: int,
+    toss: BallState,
+    rng: np.random.Generator,
+    aero: Aero,
+    settings: MatchSettings,
 ) -> None:
     """Strike the tossed ball on its way down, about 16 cm above where it was released."""
     flight = predict(toss, player.physics, duration_s=1.0, max_bounces=0, aero=aero)
     strike = next((s for s in flight.states if s.vel[2] < 0 and s.pos[2] <= toss.pos[2] + 0.16), None)
     if strike is not None:
-        player.plan_serve(strike, _serve_target(rng, server))
+        player.plan_serve(strike, _serve_target(rng, server, settings))
 
 
 def _recording(

@@ -185,12 +185,17 @@ class RacketPlanner:
         """A serve from `at_hit`: first bounce on the server's court, then land as near `target_xy` as it can."""
         sign = side_sign(player)
         best: tuple[float, ShotPlan] | None = None
-        for depth in (0.3, 0.45, 0.6, 0.8):
-            first = (
+        # The first bounce lies on the way from the strike to the target: a fraction of the way across.
+        firsts = [
+            (
                 sign * (TABLE.half_length_m - depth),
-                at_hit.pos[1] * 0.5 + target_xy[1] * 0.2,
+                at_hit.pos[1] + k * (target_xy[1] - at_hit.pos[1]),
                 CONTACT_Z_M,
             )
+            for depth in (0.3, 0.45, 0.6, 0.8)
+            for k in (0.15, 0.3, 0.45)
+        ]
+        for first in firsts:
             for t1 in (0.07, 0.09, 0.11, 0.14, 0.18, 0.23):
                 plan = self._aim(at_hit, first, t1)
                 if plan is None:

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from sim_backend.ball_world import BallPhysics
-from sim_backend.dimensions import TABLE
+from sim_backend.dimensions import GRAVITY_MPS2, TABLE
 from sim_backend.skills import check_skill
 
 MODES = ("rally", "match")
@@ -80,6 +80,10 @@ class Shot:
             )
 
 
+# A 2.4 m/s toss: about 29 cm above the hand.
+DEFAULT_TOSS_HEIGHT_M = 2.4**2 / (2 * GRAVITY_MPS2)
+
+
 @dataclass(frozen=True)
 class MatchSettings:
     """A simulation request. `points`: rallies to play (rally mode) or at most this many points (match)."""
@@ -95,6 +99,12 @@ class MatchSettings:
     max_rally_s: float = 120.0
     between_points_s: float = 1.0
     physics: BallPhysics = field(default_factory=BallPhysics)
+    # Serves: where they land on the receiver's court, from the receiver's view (depth from the net,
+    # y to the receiver's left), each None for random (depth 0.6-1.1 m, y within 0.45 m); and how
+    # high the ball is tossed above the hand (the rules ask for at least 16 cm).
+    serve_depth_m: float | None = None
+    serve_y_m: float | None = None
+    toss_height_m: float = DEFAULT_TOSS_HEIGHT_M
 
     def __post_init__(self) -> None:
         self.validate()
@@ -124,6 +134,15 @@ class MatchSettings:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
                 raise SettingsError(f"{name} must be between {lo} and {hi}, got {v!r}")
+        for name, lo, hi in (("serve_depth_m", 0.2, 1.3), ("serve_y_m", -0.7, 0.7)):
+            v = getattr(self, name)
+            if v is not None and not (isinstance(v, int | float) and math.isfinite(v) and lo <= v <= hi):
+                raise SettingsError(f"{name} must be None (random) or between {lo} and {hi} m, got {v!r}")
+        v = self.toss_height_m
+        if not (isinstance(v, int | float) and math.isfinite(v) and 0.16 <= v <= 1.0):
+            raise SettingsError(
+                f"toss_height_m must be between 0.16 (the rules' minimum) and 1.0 m, got {v!r}"
+            )
         if self.physics.timestep_s * self.rate_hz > 1 / 2:
             raise SettingsError("rate_hz is too high for the ball timestep")
 
@@ -141,6 +160,9 @@ class MatchSettings:
             "rate_hz": self.rate_hz,
             "max_rally_s": self.max_rally_s,
             "between_points_s": self.between_points_s,
+            "serve_depth_m": self.serve_depth_m,
+            "serve_y_m": self.serve_y_m,
+            "toss_height_m": self.toss_height_m,
             "physics": vars(self.physics),
         }
 

@@ -83,12 +83,20 @@ def humanoid_recording(installed: Path, tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def playing_humanoid_recording(installed: Path, tmp_path_factory) -> Path:
-    """Player 0 a humanoid with the shipped controller, served at by a floating paddle (it hits once)."""
+    """Player 0 a humanoid with the shipped controller, served at by a floating paddle: the first seed
+    at which it touches a ball (it touches about one in six)."""
+    from tests.addon.helpers import load
+
     bpy.ops.wm.read_homefile(use_empty=True)
-    path = tmp_path_factory.mktemp("rec") / "playing.npz"
-    return simulate_file(
-        bpy.context.scene, path, p0_kind="humanoid", p0_height_m=1.75, first_server=1, points=3, seed=2
-    )
+    folder = tmp_path_factory.mktemp("rec")
+    for seed in range(20):
+        path = simulate_file(
+            bpy.context.scene, folder / f"playing_{seed}.npz", p0_kind="humanoid", p0_height_m=1.75,
+            first_server=1, points=3, seed=seed,
+        )  # fmt: skip
+        if any(e["kind"] == "hit" and e["player"] == 0 and e.get("skill") for e in load(path).events):
+            return path
+    raise AssertionError("in 20 seeds the shipped humanoid controller touched no ball")
 
 
 @pytest.fixture(scope="session")

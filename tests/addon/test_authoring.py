@@ -238,3 +238,22 @@ def test_match_presets_ship_save_load_and_report_broken_ones(scene, installed: P
     assert s.points == 7
     broken.unlink()
     saved.unlink()
+
+
+def test_serve_settings_reach_the_simulation(scene, tmp_path: Path) -> None:
+    import numpy as np
+
+    from tests.addon.helpers import load, simulate_file
+
+    s = scene.tabletennis
+    s.serve_target, s.serve_depth_m, s.serve_y_m, s.toss_height_m = "FIXED", 0.9, 0.3, 0.5
+    rec = load(simulate_file(scene, tmp_path / "serve.npz", points=2, seed=3))
+    settings = rec.meta["settings"]
+    assert (settings["serve_depth_m"], settings["serve_y_m"], settings["toss_height_m"]) == (0.9, 0.3, 0.5)
+    events = rec.events
+    for i, e in enumerate(events):
+        if e["kind"] != "serve":
+            continue
+        bounces = [b for b in events[i:] if b["kind"] == "bounce"][:2]
+        want = (0.9, -0.3) if e["player"] == 0 else (-0.9, 0.3)  # the receiver's view
+        assert np.hypot(bounces[1]["pos"][0] - want[0], bounces[1]["pos"][1] - want[1]) < 0.3

@@ -22,7 +22,7 @@ from sim_backend.ball_world import BallWorld
 from sim_backend.match import simulate
 from sim_backend.recording import load_recording, save_recording
 from sim_backend.rules import FaultReason
-from sim_backend.settings import MatchSettings, PlayerSpec, Shot
+from sim_backend.settings import MatchSettings, PlayerSpec, SettingsError, Shot
 
 F = FaultReason
 TABLE_Z = 0.76  # playing surface (ITTF)
@@ -39,7 +39,7 @@ RALLY_ENDS = ("point", "let", "void")
 RALLY_SETTINGS = MatchSettings(mode="rally", points=30, seed=1)
 # Imprecise players give short rallies, so that a best-of-3 reaches 10-10 and serves change every point.
 NOISY = PlayerSpec(normal_noise_rad=0.08, speed_noise=0.05)
-MATCH_SETTINGS = MatchSettings(mode="match", points=80, n_games=3, seed=5, players=(NOISY, NOISY))
+MATCH_SETTINGS = MatchSettings(mode="match", points=80, n_games=3, seed=0, players=(NOISY, NOISY))
 
 
 def report(msg: str) -> None:
@@ -506,3 +506,47 @@ def test_listed_shots_are_played_in_order_to_their_targets() -> None:
         f"listed shots landed {[round(m, 3) for m in misses]} m from their targets ({faults_by_1} faults by 1)"
     )
     assert max(misses) < 0.3
+
+
+# ---- serve settings ------------------------------------------------------------------------------
+
+
+def test_serve_settings_place_the_serve_and_set_the_toss() -> None:
+    exact = PlayerSpec(normal_noise_rad=0.0, speed_noise=0.0)
+    rec = simulate(
+        MatchSettings(
+            mode="match",
+            points=4,
+            seed=2,
+            serve_depth_m=0.9,
+            serve_y_m=0.3,
+            toss_height_m=0.5,
+            players=(exact, exact),
+            max_rally_s=4.0,
+        )  # fmt: skip
+    )
+    events = rec.events
+    serves = [i for i, e in enumerate(events) if e["kind"] == "serve"]
+    assert len(serves) >= 4
+    for i in serves:
+        server = events[i]["player"]
+        hit = next(e for e in events[i:] if e["kind"] == "hit")
+        assert hit["player"] == server
+        # The toss: in vacuum v^2 / 2g = 0.5 m above the hand; drag can only take a little off that.
+        during = (rec.time >= events[i]["t"]) & (rec.time <= hit["t"])
+        rise = rec.ball_pos[during, 2].max() - rec.ball_pos[during, 2][0]
+        assert 0.45 <= rise <= 0.5 + 1e-3, rise
+        bounces = [e for e in events[i:] if e["kind"] == "bounce"][:2]
+        assert [b["side"] for b in bounces] == [server, 1 - server]
+        # 0.9 m from the net on the receiver's court, 0.3 m to the receiver's left.
+        want = (0.9, -0.3) if server == 0 else (-0.9, 0.3)
+        assert np.hypot(bounces[1]["pos"][0] - want[0], bounces[1]["pos"][1] - want[1]) < 0.12
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [("serve_depth_m", 2.0), ("serve_y_m", -0.9), ("toss_height_m", 0.1), ("toss_height_m", float("nan"))],
+)
+def test_bad_serve_settings_are_refused_by_name(field, value) -> None:
+    with pytest.raises(SettingsError, match=field):
+        MatchSettings(**{field: value})

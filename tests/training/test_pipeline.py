@@ -10,7 +10,9 @@ from sim_backend.skill_player import load_ball_control
 from training.pipeline import skill_level
 
 
-def test_the_skill_level_pipeline_runs_every_stage_and_skips_finished_ones(tmp_path: Path, monkeypatch) -> None:
+def test_the_skill_level_pipeline_runs_every_stage_and_skips_finished_ones(
+    tmp_path: Path, monkeypatch
+) -> None:
     monkeypatch.chdir(Path(__file__).resolve().parents[2])
     out = tmp_path / "sl"
     log = skill_level(out, clip_samples=2048, sequence_samples=1024, balls=32, eval_balls=12, envs=8)
@@ -19,7 +21,9 @@ def test_the_skill_level_pipeline_runs_every_stage_and_skips_finished_ones(tmp_p
     # Both tracker stages are recorded launches of the one run directory.
     assert len(tracker.manifest["provenance"]["launches"]) == 2
     assert tracker.manifest["provenance"]["samples"] >= 3072
-    ball = load_ball_control(out / "tracker" / "imitation_universal.npz", out / "ball_control" / "ball_control.npz")
+    ball = load_ball_control(
+        out / "tracker" / "imitation_universal.npz", out / "ball_control" / "ball_control.npz"
+    )
     assert ball is not None and ball.manifest["provenance"]["balls"] >= 32
     report = json.loads((out / "results" / "skills.json").read_text())
     names = [r["name"] for r in report["results"]]
