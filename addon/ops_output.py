@@ -124,6 +124,17 @@ class TABLETENNIS_OT_export_usd(bpy.types.Operator):
         return {"FINISHED"}
 
 
+def _write_clip(context, request: dict, qpos: np.ndarray, filepath: str) -> tuple[Path, list[str]]:
+    """Write a library clip (named after its file): in this process under -b, else in a child."""
+    path = Path(bpy.path.abspath(filepath))
+    request["name"] = path.stem
+    preferences = prefs.preferences(context)
+    ensure_sim_backend()
+    if bpy.app.background and (preferences is None or preferences.background_in_process):
+        return path, clip_writer.write_clip(request, qpos, path)
+    return path, clip_writer.write_clip_in_child(request, qpos, path, worker.child_environment())
+
+
 def skill_clip(rec, hit_index: int) -> tuple[dict, np.ndarray]:
     """The clip writer's request and qpos (T, 38) for a humanoid's stroke around the `hit_index`-th hit.
 
@@ -185,14 +196,7 @@ class TABLETENNIS_OT_export_clip(bpy.types.Operator):
         settings = context.scene.tabletennis
         try:
             request, qpos = skill_clip(load_recording(recording_path(settings)), self.hit_index)
-            path = Path(bpy.path.abspath(self.filepath))
-            request["name"] = path.stem
-            preferences = prefs.preferences(context)
-            ensure_sim_backend()
-            if bpy.app.background and (preferences is None or preferences.background_in_process):
-                notes = clip_writer.write_clip(request, qpos, path)
-            else:
-                notes = clip_writer.write_clip_in_child(request, qpos, path, worker.child_environment())
+            path, notes = _write_clip(context, request, qpos, self.filepath)
         except (OSError, ValueError) as e:
             settings.status = f"Clip not written: {e}"
             self.report({"ERROR"}, settings.status)
@@ -261,14 +265,7 @@ class TABLETENNIS_OT_export_action_clip(bpy.types.Operator):
         scene = context.scene
         try:
             request, qpos = self._sample(context)
-            path = Path(bpy.path.abspath(self.filepath))
-            request["name"] = path.stem
-            preferences = prefs.preferences(context)
-            ensure_sim_backend()
-            if bpy.app.background and (preferences is None or preferences.background_in_process):
-                notes = clip_writer.write_clip(request, qpos, path)
-            else:
-                notes = clip_writer.write_clip_in_child(request, qpos, path, worker.child_environment())
+            path, notes = _write_clip(context, request, qpos, self.filepath)
         except (OSError, ValueError) as e:
             scene.tabletennis.status = f"Clip not written: {e}"
             self.report({"ERROR"}, scene.tabletennis.status)
