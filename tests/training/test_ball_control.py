@@ -1,0 +1,50 @@
+"""The ball-control residual: its one-step reward (Eq. 5-7 in one-step form) against hand computation."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from training.ball_control import BallControlConfig, ball_reward
+from training.evaluation.drill import StrokeRecord
+
+
+def test_the_reward_adds_paddle_landing_and_upright_terms():
+    cfg = BallControlConfig()  # weights 0.8 / 0.8 / 0.2, sigmas 0.1 m (paddle) and 0.3 m (landing)
+    good = StrokeRecord("forehand_drive", (1.0, 0.0), True, hit=True, good=True, landing_xy=(1.3, 0.0))
+    assert math.isclose(ball_reward(good, cfg), 0.8 + 0.8 * math.exp(-0.5) + 0.2)
+    missed = StrokeRecord("forehand_drive", (1.0, 0.0), True, closest_m=0.1)
+    assert math.isclose(ball_reward(missed, cfg), 0.8 * math.exp(-0.5) + 0.2)
+    # Touched but not returned: the full paddle term, no landing term.
+    touched = StrokeRecord("forehand_drive", (1.0, 0.0), True, hit=True, landing_xy=(-0.5, 0.0))
+    assert math.isclose(ball_reward(touched, cfg), 1.0)
+    fell = StrokeRecord("forehand_drive", (1.0, 0.0), True, closest_m=math.inf, fell=True)
+    assert ball_reward(fell, cfg) == 0.0
+
+
+def test_the_residual_moves_the_contact_point_turns_and_retimes_the_stroke():
+    from sim_backend.flight import BallState
+    from sim_backend.reference import StrokeLibrary, rot_z
+    from sim_backend.skill_player import RESIDUAL_SCALE, StrokeChoice, apply_residual, ball_context
+
+    lib = StrokeLibrary.load()
+    stroke = lib.strokes["backhand_drive"][3]
+    ball = BallState(1.0, (1.2, 0.1, 0.95), (-5.0, 0.0, -1.0), (0.0, 0.0, 0.0))
+    facing = math.pi  # player 1 at +x
+    base = apply_residual(
+        StrokeChoice("backhand_drive", stroke, 1.0, ball, facing, np.zeros(3), None), np.zeros(4), facing
+    )
+    moved = apply_residual(base, np.array([1.0, -1.0, 0.5, -1.0]), facing)
+    # +1 on the first axis is 0.15 m toward the net in the player's frame: -x in the world for player 1.
+    c0 = rot_z(base.yaw) @ stroke.contact_pos + base.shift
+    c1 = rot_z(moved.yaw) @ stroke.contact_pos + moved.shift
+    np.testing.assert_allclose(c1[0:2] - c0[0:2], rot_z(facing)[0:2, 0:2] @ [0.15, -0.15], atol=1e-12)
+    assert math.isclose(moved.yaw - base.yaw, 0.5 * RESIDUAL_SCALE[2])
+    assert math.isclose(moved.t_contact_s - base.t_contact_s, -RESIDUAL_SCALE[3])
+    # The context puts the ball in the player's frame, from the body: 0.62 m ahead, 0.1 m to its right.
+    ctx = ball_context(base, 0.5, facing, np.array([1.82, 0.0]), (-1.0, 0.2))
+    np.testing.assert_allclose(ctx[0:3], [0.62, -0.1, 0.95], atol=1e-6)
+    np.testing.assert_allclose(ctx[3:6], [5.0, 0.0, -1.0], atol=1e-6)
+    np.testing.assert_allclose(ctx[9:11], [2.82, -0.2], atol=1e-6)
+    assert ctx[11 + 3] == 1.0  # backhand_drive's place in the one-hot (SKILLS order)
