@@ -142,7 +142,13 @@ def ball_control(balls: int, tracker: Path, out: Path, seed: int) -> dict:
     from sim_backend.skill_player import load_controller
     from training.ball_control import BallControlConfig, BallControlLearner, export_ball_control
 
-    config = BallControlConfig(seed=seed, balls_per_update=min(256, max(balls, 32)))
+    config = BallControlConfig(seed=seed, balls_per_update=min(512, max(balls, 32)))
+    if (out / "checkpoint.pt").exists():
+        # A run resumes (or is exported) with the settings it was started with.
+        import torch
+
+        saved = torch.load(out / "checkpoint.pt", map_location="cpu", weights_only=False)["config"]
+        config = BallControlConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items()})
     learner = BallControlLearner(load_controller(tracker), config, out)
     if balls > learner.balls:
         learner.config = replace(learner.config, total_balls=balls)
@@ -154,22 +160,23 @@ def ball_control(balls: int, tracker: Path, out: Path, seed: int) -> dict:
     return {"bundle": str(path), "balls": learner.balls, "reward": last.get("reward")}
 
 
-def humanoid_sheet(path: Path, tracker: str, points: int = 12, seed: int = 4) -> Path | None:
-    """A match of a floating server against a humanoid on `tracker`: a contact sheet of its strokes."""
+def humanoid_sheet(path: Path, tracker: str, points: int = 12, seeds: range = range(4, 24)) -> Path | None:
+    """Matches of a floating server against a humanoid on `tracker`, seed after seed until the humanoid
+    touches the ball at least twice: a contact sheet of its strokes (None if it never does)."""
     from sim_backend.match import simulate
     from sim_backend.settings import MatchSettings, PlayerSpec
     from training.evaluation.sheet import stroke_sheet
 
-    rec = simulate(
-        MatchSettings(
-            mode="rally", points=points, seed=seed, first_server=0,
-            players=(PlayerSpec("floating"), PlayerSpec("humanoid", controller=tracker)),
-        )
-    )  # fmt: skip
-    try:
-        return stroke_sheet(rec, path)
-    except ValueError:
-        return None
+    for seed in seeds:
+        rec = simulate(
+            MatchSettings(
+                mode="rally", points=points, seed=seed, first_server=0,
+                players=(PlayerSpec("floating"), PlayerSpec("humanoid", controller=tracker)),
+            )
+        )  # fmt: skip
+        if sum(e["kind"] == "hit" and e["player"] == 1 for e in rec.events) >= 2:
+            return stroke_sheet(rec, path)
+    return None
 
 
 def evaluate_skills(
@@ -269,7 +276,7 @@ def main() -> None:
         "ball-control", help="learn the ball-control residual in the drill (PPO, one step per ball)"
     )
     bc.add_argument(
-        "--balls", type=int, default=12_000, help="balls to train on (0: export the run's checkpoint)"
+        "--balls", type=int, default=12_288, help="balls to train on (0: export the run's checkpoint)"
     )
     bc.add_argument("--tracker", default="presets/controllers/tracker.npz")
     bc.add_argument("--out", default="runs/ball_control")

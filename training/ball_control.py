@@ -39,14 +39,15 @@ from training.rl.runner import pick_device
 
 @dataclass(frozen=True)
 class BallControlConfig:
-    total_balls: int = 12_000
-    balls_per_update: int = 256
+    # Run 2's settings (docs/training.md): run 1's std 0.3 on 256 balls per update did not learn.
+    total_balls: int = 12_288
+    balls_per_update: int = 512
     hidden_sizes: tuple[int, ...] = (128, 128)
     activation: str = "elu"
-    action_std: float = 0.3
+    action_std: float = 0.5
     learning_rate: float = 3e-4
     epochs: int = 5
-    minibatch_size: int = 64
+    minibatch_size: int = 128
     clip: float = 0.2
     value_coef: float = 1.0
     paddle_weight: float = 0.8

@@ -44,7 +44,7 @@ def skill_level(
     out: Path,
     clip_samples: int = 4_000_000,
     sequence_samples: int = 2_000_000,
-    balls: int = 12_000,
+    balls: int = 12_288,
     eval_balls: int = 1000,
     install: bool = False,
     motions: Path = Path("presets/motions"),

@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from sim_backend.atomic import atomic_write  # noqa: E402
 
-SKIP = {"update", "samples", "wall_s", "episodes"}
+SKIP = {"update", "samples", "balls", "wall_s", "episodes"}
 
 
 def load_metrics(run_dir: Path) -> list[dict]:
@@ -43,11 +43,12 @@ def plot_runs(run_dirs: list[Path], out: Path, metrics: list[str] | None = None)
     fig, axes = plt.subplots(rows, cols, figsize=(4.5 * cols, 3.0 * rows), squeeze=False)
     for ax, name in zip(axes.flat, names, strict=False):
         for label, data in runs.items():
-            xs = [r["samples"] for r in data if isinstance(r.get(name), int | float)]
+            # Imitation runs count samples; the ball-control learner counts balls (one decision each).
+            xs = [r.get("samples", r.get("balls")) for r in data if isinstance(r.get(name), int | float)]
             ys = [r[name] for r in data if isinstance(r.get(name), int | float)]
             ax.plot(xs, ys, label=label, linewidth=1.2)
         ax.set_title(name.replace("_", " "), fontsize=10)
-        ax.set_xlabel("samples", fontsize=8)
+        ax.set_xlabel("samples" if "samples" in next(iter(runs.values()))[0] else "balls", fontsize=8)
         ax.tick_params(labelsize=8)
         ax.grid(alpha=0.3)
     for ax in list(axes.flat)[len(names) :]:
