@@ -84,13 +84,17 @@ class HumanoidRuntime:
         takes up the body where it stands at its next tick."""
         self._fresh = True
 
+    def _take_up(self, t: float) -> None:
+        """After a reset, the controller starts from where the body stands."""
+        if self._fresh:
+            self.controller.reset(t, self.group.data)
+            self._fresh = False
+
     def control(self, t: float) -> None:
         """Called before every body step: the controller writes its PD targets at its own rate."""
         if self.controller is None:
             return
-        if self._fresh:
-            self.controller.reset(t, self.group.data)
-            self._fresh = False
+        self._take_up(t)
         self.controller.act(t, self.group.data, self.group.paddle(self.side))
 
     def paddle(self, t: float) -> PaddleCommand:
@@ -127,16 +131,12 @@ class HumanoidRuntime:
         """Pick and schedule a stroke (False: no controller, or no stroke reaches the ball)."""
         if self.controller is None:
             return False
-        if self._fresh:
-            self.controller.reset(ball.t_s, self.group.data)
-            self._fresh = False
+        self._take_up(ball.t_s)
         return self.controller.plan(ball, bounced, target_xy, skill, ball.t_s)
 
     def plan_serve(self, strike: BallState, target_xy: tuple[float, float]) -> bool:
         """Serve: strike the tossed ball with a forehand push so it bounces on the own court first."""
         if self.controller is None:
             return False
-        if self._fresh:
-            self.controller.reset(strike.t_s, self.group.data)
-            self._fresh = False
+        self._take_up(strike.t_s)
         return self.controller.plan_serve(strike, target_xy)

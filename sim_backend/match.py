@@ -179,8 +179,7 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
                     world.set_paddle_one(k, 0, c.pos, c.quat, c.vel, c.angvel)
                 contacts = world.advance(substeps // body_steps)
                 for p in players:
-                    if hasattr(p, "control"):
-                        p.control(t)
+                    p.control(t)
                 bodies.step()
                 t = float(world.time[0])
                 handle(contacts)

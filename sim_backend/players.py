@@ -25,6 +25,7 @@ class PlayerRuntime(Protocol):
     physics: BallPhysics
 
     def reset(self) -> None: ...
+    def control(self, t: float) -> None: ...
     def paddle(self, t: float) -> PaddleCommand: ...
     def body_poses(self) -> tuple[np.ndarray, np.ndarray]: ...
     def qpos(self) -> np.ndarray: ...
@@ -52,6 +53,9 @@ class FloatingRuntime:
 
     def reset(self) -> None:
         self.player.reset()
+
+    def control(self, t: float) -> None:
+        """Nothing to do between frames: the paddle follows its planned swing."""
 
     def paddle(self, t: float) -> PaddleCommand:
         return self.player.command(t)
@@ -108,24 +112,29 @@ def make_players(
             [PlayerConfig(specs[i].handedness, specs[i].height_m) for i in humanoid_sides], humanoid_sides
         )
     out: list[PlayerRuntime] = []
+    libraries: dict[PlayerConfig, object] = {}  # one stroke library per body, shared by its players
     for i, spec in enumerate(specs):
         stream = np.random.default_rng(rng.integers(2**63))
         if spec.kind == "floating":
             out.append(FloatingRuntime(i, spec, planner, stream))
         else:
-            controller = None if spec.controller == "none" else _skill_controller(spec, i, planner, group)
+            controller = (
+                None if spec.controller == "none" else _skill_controller(spec, i, planner, group, libraries)
+            )
             out.append(HumanoidRuntime(i, spec, planner, group, controller))
     return out, group
 
 
-def _skill_controller(spec: PlayerSpec, side: int, planner: RacketPlanner, group):
+def _skill_controller(spec: PlayerSpec, side: int, planner: RacketPlanner, group, libraries: dict):
     """The stroke-playing controller of the humanoid on `side` (its bundle and the stroke library)."""
     from sim_backend.body_world import facing_yaw_rad
     from sim_backend.skill_player import SkillController, StrokeLibrary, load_ball_control, load_controller
 
     config = PlayerConfig(spec.handedness, spec.height_m)
     policy = load_controller(spec.controller or None)
-    library = StrokeLibrary.load(config=config)
+    if config not in libraries:
+        libraries[config] = StrokeLibrary.load(config=config)
+    library = libraries[config]
     index = group.world.players[group.index_of_side[side]]
     controller = SkillController(policy, library, planner.physics, side, index, facing_yaw_rad(side))
     controller.ball_policy = load_ball_control(spec.controller or None)

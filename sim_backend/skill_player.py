@@ -70,6 +70,18 @@ class StrokeChoice:
     shift: np.ndarray
     predicted_landing: tuple[float, float] | None
 
+    def placement(self) -> Placement:
+        """The stroke placed so that its contact frame meets the ball (its clip starts `contact_s`
+        before the contact; when that is past, the clip starts part-way)."""
+        return Placement(self.stroke, self.t_contact_s - self.stroke.contact_s, self.yaw, self.shift)
+
+
+def _start_move(stroke: Stroke, ball_pos: np.ndarray, rot: np.ndarray, body: np.ndarray) -> float:
+    """How far the body must go on the floor to where `stroke` starts, placed to meet `ball_pos`
+    (facing `rot`, not yet aimed)."""
+    start_root = rot @ stroke.clip.qpos[0, 0:3] + ball_pos - rot @ stroke.contact_pos
+    return float(np.hypot(start_root[0] - body[0], start_root[1] - body[1]))
+
 
 # The learned ball control's input (23) and output (4): see `ball_context` and `apply_residual`.
 BALL_CONTEXT = Spec(
@@ -206,8 +218,7 @@ class BallControl:
                 if lead < -cfg.max_late_s:
                     continue
                 c = rot @ stroke.contact_pos
-                start_root = rot @ stroke.clip.qpos[0, 0:3] + b - c
-                move = float(np.hypot(start_root[0] - body[0], start_root[1] - body[1]))
+                move = _start_move(stroke, b, rot, body)
                 if move > cfg.max_shift_m or move > cfg.max_shift_speed_mps * max(
                     lead + stroke.contact_s, 0.0
                 ):
@@ -243,19 +254,13 @@ class BallControl:
                     if s.t_s - now_s - stroke.contact_s < -self.config.max_late_s:
                         continue
                     b = np.asarray(s.pos)
-                    start_root = rot @ stroke.clip.qpos[0, 0:3] + b - rot @ stroke.contact_pos
-                    move = float(np.hypot(start_root[0] - body[0], start_root[1] - body[1]))
+                    move = _start_move(stroke, b, rot, body)
                     # The server stands still (the toss is too short a time to step).
                     if move > self.config.max_serve_move_m:
                         continue
                     for d in np.linspace(-self.config.max_aim_yaw_rad, self.config.max_aim_yaw_rad, 7):
                         yaw = facing_yaw + float(d)
-                        r = rot_z(yaw)
-                        normal, vel = r @ stroke.contact_normal, r @ stroke.contact_vel
-                        if np.dot(np.asarray(s.vel) - vel, normal) > 0:
-                            normal = -normal
-                        imp = racket.hit(s.vel, s.spin, tuple(normal), tuple(vel), self.physics.paddle_restitution,
-                                         self.physics.paddle_friction)  # fmt: skip
+                        imp = self._impact(stroke, s, yaw)
                         flight = predict(BallState(s.t_s, s.pos, imp.vel_out, imp.spin_out), self.physics,
                                          duration_s=1.5, dt_s=0.01, max_bounces=2)  # fmt: skip
                         bounces = flight.bounces
@@ -269,7 +274,8 @@ class BallControl:
                             if target_xy is None
                             else math.hypot(land[0] - target_xy[0], land[1] - target_xy[1])
                         )
-                        cost = err + move + 0.5 * abs(s.pos[2] - (r @ stroke.contact_pos)[2])
+                        # (a turn about z keeps the clip's contact height)
+                        cost = err + move + 0.5 * abs(s.pos[2] - stroke.contact_pos[2])
                         if best is None or cost < best[0]:
                             best = (cost, sk, stroke, s, yaw, (land[0], land[1]))
         if best is None:
@@ -278,6 +284,16 @@ class BallControl:
         shift = Placement.at_contact(stroke, s.t_s, np.asarray(s.pos), yaw).shift
         return StrokeChoice(sk, stroke, s.t_s, s, yaw, shift, land)
 
+    def _impact(self, stroke: Stroke, at: BallState, yaw: float) -> racket.Impact:
+        """The ball off the clip's paddle at contact, the clip turned to `yaw` (racket impact model)."""
+        rot = rot_z(yaw)
+        normal, vel = rot @ stroke.contact_normal, rot @ stroke.contact_vel
+        # The face that meets the ball: the forehand normal or its opposite, toward the ball.
+        if np.dot(np.asarray(at.vel) - vel, normal) > 0:
+            normal = -normal
+        return racket.hit(at.vel, at.spin, tuple(normal), tuple(vel), self.physics.paddle_restitution,
+                          self.physics.paddle_friction)  # fmt: skip
+
     def _aim(
         self, stroke: Stroke, at: BallState, facing_yaw: float, target_xy
     ) -> tuple[float, tuple[float, float] | None]:
@@ -285,14 +301,7 @@ class BallControl:
         best = (math.inf, facing_yaw, None)
         for d in np.linspace(-self.config.max_aim_yaw_rad, self.config.max_aim_yaw_rad, 15):
             yaw = facing_yaw + float(d)
-            rot = rot_z(yaw)
-            normal, vel = rot @ stroke.contact_normal, rot @ stroke.contact_vel
-            # The face that meets the ball: the forehand normal or its opposite, toward the ball.
-            rel = np.asarray(at.vel) - vel
-            if np.dot(rel, normal) > 0:
-                normal = -normal
-            imp = racket.hit(at.vel, at.spin, tuple(normal), tuple(vel), self.physics.paddle_restitution,
-                             self.physics.paddle_friction)  # fmt: skip
+            imp = self._impact(stroke, at, yaw)
             land, clearance = landing(BallState(at.t_s, at.pos, imp.vel_out, imp.spin_out), self.physics)
             if land is None:
                 continue
@@ -319,9 +328,14 @@ class SkillController:
         player_index,
         facing_yaw: float,
     ) -> None:
-        policy.check_observation(Spec((*TRACKER_OBS.segments, Segment("latent", policy.obs_spec.size - TRACKER_OBS.size))) if policy.obs_spec.size > TRACKER_OBS.size else TRACKER_OBS, who="the humanoid tracking player")  # fmt: skip
+        self.latent_size = max(policy.obs_spec.size - TRACKER_OBS.size, 0)
+        expected = (
+            Spec((*TRACKER_OBS.segments, Segment("latent", self.latent_size)))
+            if self.latent_size
+            else TRACKER_OBS
+        )
+        policy.check_observation(expected, who="the humanoid tracking player")
         self.policy = policy
-        self.latent_size = policy.obs_spec.size - TRACKER_OBS.size
         self.latent = np.zeros(self.latent_size, np.float32)
         if self.latent_size:
             self.latent[0] = 1.0
@@ -392,8 +406,7 @@ class SkillController:
             ctx = ball_context(choice, now_s, self.facing_yaw, body, target_xy)
             choice = apply_residual(choice, self.ball_policy.act(ctx[None])[0], self.facing_yaw)
         self.choice = choice
-        # Clip time 0 lands `contact_s` before the contact; when that is past, the clip starts part-way.
-        seg = Placement(choice.stroke, choice.t_contact_s - choice.stroke.contact_s, choice.yaw, choice.shift)
+        seg = choice.placement()
         footwork = self._footwork(seg, body, now_s)
         if footwork is not None:
             ref.play(footwork, now_s=now_s)
@@ -449,7 +462,7 @@ class SkillController:
             return False
         self.reference.cancel_pending(now)
         self.choice = choice
-        seg = Placement(choice.stroke, choice.t_contact_s - choice.stroke.contact_s, choice.yaw, choice.shift)
+        seg = choice.placement()
         self.reference.play(seg, now_s=now)
         return True
 

@@ -141,13 +141,12 @@ def ball_control(balls: int, tracker: Path, out: Path, seed: int) -> dict:
 
     from sim_backend.skill_player import load_controller
     from training.ball_control import BallControlConfig, BallControlLearner, export_ball_control
+    from training.rl.checkpoint import saved_config
 
     config = BallControlConfig(seed=seed, balls_per_update=min(512, max(balls, 32)))
-    if (out / "checkpoint.pt").exists():
+    saved = saved_config(out / "checkpoint.pt")
+    if saved is not None:
         # A run resumes (or is exported) with the settings it was started with.
-        import torch
-
-        saved = torch.load(out / "checkpoint.pt", map_location="cpu", weights_only=False)["config"]
         config = BallControlConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items()})
     learner = BallControlLearner(load_controller(tracker), config, out)
     if balls > learner.balls:

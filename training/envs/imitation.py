@@ -113,9 +113,10 @@ class ImitationEnv(VecEnv):
 
     # ---- reference ----------------------------------------------------------------------------------
     def _reference(
-        self, offset_steps: int
+        self, offset_steps: int, kinematics: bool = True
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Reference qpos (n, 38), qvel (n, 37), end effectors (n, 5, 3), paddle (n, 3) and phase (n,)."""
+        """Reference qpos (n, 38), qvel (n, 37), end effectors (n, 5, 3), paddle (n, 3) and phase (n,);
+        without `kinematics` the end effectors and paddle are left at zero (no forward kinematics)."""
         qpos = np.zeros((self.n_envs, 38))
         qvel = np.zeros((self.n_envs, 37))
         ee = np.zeros((self.n_envs, len(END_EFFECTORS), 3))
@@ -125,7 +126,8 @@ class ImitationEnv(VecEnv):
             qpos[i], qvel[i], phase[i] = self.refs[i].sample(
                 self.time_s[i] + offset_steps * self.control_dt_s
             )
-            ee[i], paddle[i] = self.kinematics(qpos[i], self.ee_index)
+            if kinematics:
+                ee[i], paddle[i] = self.kinematics(qpos[i], self.ee_index)
         return qpos, qvel, ee, paddle, phase
 
     def _ended(self) -> np.ndarray:
@@ -192,7 +194,8 @@ class ImitationEnv(VecEnv):
     def step(self, actions: np.ndarray) -> StepResult:
         actions = self._check_actions(actions, (self.n_envs, self.action_size))
         cfg, p = self.config, self.player
-        target_qpos, target_qvel, _, _, _ = self._reference(1)
+        # The next reference, as the last observation showed it to the policy (see `_observe`).
+        target_qpos, target_qvel = self._next_reference
         self.bodies.ctrl[:, p.actuator_ids] = self.law.ctrl(target_qpos[:, 7:], target_qvel[:, 6:], actions)
         self.bodies.step(self.body_steps)
         self.steps += 1
@@ -243,7 +246,9 @@ class ImitationEnv(VecEnv):
     def _observe(self) -> np.ndarray:
         p, b = self.player, self.bodies
         ps = b.paddles()
-        ref_qpos, _, _, _, phase = self._reference(1)
+        ref_qpos, ref_qvel, _, _, phase = self._reference(1, kinematics=False)
+        # Kept for the next step's PD targets: every step and reset ends with an observation.
+        self._next_reference = (ref_qpos, ref_qvel)
         return tracker_observation(
             b.qpos[:, p.root_qpos], b.qvel[:, p.root_qvel], b.qpos[:, p.joint_qpos], b.qvel[:, p.joint_qvel],
             ps.pos[:, 0], ps.quat[:, 0], ps.vel[:, 0], ref_qpos, phase,

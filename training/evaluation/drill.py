@@ -131,11 +131,24 @@ def _step(world: BallWorld, group: BodyGroup, controller, t: float, substeps: in
     return float(world.time[0]), contacts
 
 
+def _park(world: BallWorld) -> None:
+    """The ball out of play, beside the table."""
+    world.set_ball([0], (0.0, 3.0, 0.5), (0.0, 0.0, 0.0))
+
+
+def _sample(history: list, t: float, next_sample: float, group: BodyGroup, p) -> float:
+    """Append the joint angles at 30 Hz (the metrics' window); returns the next sampling time."""
+    if t >= next_sample:
+        history.append((t, group.data.qpos[p.joint_qpos].copy()))
+        next_sample += 1.0 / 30.0
+    return next_sample
+
+
 def _run(world, group, controller, t: float, duration_s: float, substeps: int) -> float:
     """Step with the ball parked out of play."""
     end = t + duration_s
     while t < end - 1e-9:
-        world.set_ball([0], (0.0, 3.0, 0.5), (0.0, 0.0, 0.0))
+        _park(world)
         t, _ = _step(world, group, controller, t, substeps)
     return t
 
@@ -149,9 +162,7 @@ def _play_ball(world, group, controller, rec: StrokeRecord, t: float, substeps: 
     contact_t = None
     while True:
         t, contacts = _step(world, group, controller, t, substeps)
-        if t >= next_sample:
-            history.append((t, group.data.qpos[p.joint_qpos].copy()))
-            next_sample += 1.0 / 30.0
+        next_sample = _sample(history, t, next_sample, group, p)
         if not rec.hit:
             rec.closest_m = min(
                 rec.closest_m, float(np.linalg.norm(np.asarray(group.paddle(0).pos) - world.ball_pos[0]))
@@ -195,11 +206,9 @@ def _finish_window(rec, history, contact_t, world, group, controller, t, substep
     """Record the joint angles from 0.4 s before the contact to 0.2 s after (stepping on if needed)."""
     next_sample = history[-1][0] + 1.0 / 30.0 if history else t
     while t < contact_t + 0.2:
-        world.set_ball([0], (0.0, 3.0, 0.5), (0.0, 0.0, 0.0))
+        _park(world)
         t, _ = _step(world, group, controller, t, substeps)
-        if t >= next_sample:
-            history.append((t, group.data.qpos[p.joint_qpos].copy()))
-            next_sample += 1.0 / 30.0
+        next_sample = _sample(history, t, next_sample, group, p)
     times = np.array([h[0] for h in history])
     frames = np.stack([h[1] for h in history])
     want = contact_t + np.arange(-12, 7) / 30.0

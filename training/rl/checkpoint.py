@@ -31,3 +31,10 @@ def load_checkpoint(
         m.load_state_dict(state[name])
     generator.set_state(state["generator"])
     return state["counters"]
+
+
+def saved_config(path: Path) -> dict[str, Any] | None:
+    """The config a checkpoint was written with (as `save_checkpoint` stored it), or None without one."""
+    if not path.exists():
+        return None
+    return torch.load(path, map_location="cpu", weights_only=False)["config"]
