@@ -134,8 +134,15 @@ class HumanoidRuntime:
         self._take_up(ball.t_s)
         return self.controller.plan(ball, bounced, target_xy, skill, ball.t_s)
 
+    def toss_point(self, t: float, toss_height_m: float) -> tuple[float, float, float] | None:
+        """Where to release the toss so that a serve stroke played from where the body stands meets it."""
+        if self.controller is None:
+            return None
+        self._take_up(t)
+        return self.controller.serve_toss(toss_height_m)
+
     def plan_serve(self, strike: BallState, target_xy: tuple[float, float]) -> bool:
-        """Serve: strike the tossed ball with a forehand push so it bounces on the own court first."""
+        """Serve: strike the tossed ball on its way down so that it bounces on the own court first."""
         if self.controller is None:
             return False
         self._take_up(strike.t_s)

@@ -252,7 +252,11 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
         toss_pos = np.array(
             [sign * (TABLE.half_length_m + 0.12), rng.uniform(-0.35, 0.35), TABLE.surface_z_m + 0.14]
         )
-        if settings.players[server].kind == "humanoid":
+        chosen = players[server].toss_point(t, settings.toss_height_m)
+        if chosen is not None:
+            # The server tosses where the serve stroke it will play meets the ball.
+            toss_pos = np.array(chosen, float)
+        elif settings.players[server].kind == "humanoid":
             # Toss from the free hand's side, clear of the paddle held in front of the body.
             paddle_y = players[server].paddle(t).pos[1]
             if abs(toss_pos[1] - paddle_y) < 0.3:

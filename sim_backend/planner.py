@@ -16,9 +16,13 @@ from dataclasses import dataclass
 from sim_backend.ball_world import BallPhysics
 from sim_backend.dimensions import BALL, GRAVITY_MPS2, NET, PADDLE, TABLE
 from sim_backend.flight import CONTACT_Z_M, Aero, BallState, landing, predict, table_rebound
-from sim_backend.racket import Impact, solve
+from sim_backend.racket import Impact, hit, solve
 
 Vec = tuple[float, float, float]
+
+
+# A humanoid's serve swings are drives and pushes, fast and flat: they clear the net by less.
+SERVE_MIN_NET_CLEARANCE_M = 0.02
 
 
 @dataclass(frozen=True)
@@ -180,6 +184,102 @@ class RacketPlanner:
         return ShotPlan(
             at_hit.t_s, at_hit, impact, (target[0], target[1]), (land.pos[0], land.pos[1]), clearance
         )
+
+    def face_for_swing(
+        self,
+        at_hit: BallState,
+        racket_vel: Vec,
+        target_xy: tuple[float, float],
+        normal0: Vec,
+        iterations: int = 6,
+        over_net: bool = True,
+    ) -> tuple[Vec, float]:
+        """The racket normal (toward the ball) with which a racket moving at `racket_vel` sends the ball
+        `at_hit` to land on `target_xy` (over the net unless `over_net` is False), and the landing miss (m; inf when no normal tried
+        clears the net and lands).
+
+        The inverse of `plan_return` for a body whose swing speed is what it is: Gauss-Newton on the
+        normal's azimuth and elevation from `normal0`, through the impact model with friction and the
+        flight predictor with drag and spin, steps of at most 0.15 rad.
+        """
+
+        def normal(az: float, el: float) -> Vec:
+            return (math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el))
+
+        def miss(az: float, el: float) -> tuple[float, float] | None:
+            imp = hit(at_hit.vel, at_hit.spin, normal(az, el), racket_vel, self.physics.paddle_restitution,
+                      self.physics.paddle_friction)  # fmt: skip
+            land, clearance = landing(
+                BallState(at_hit.t_s, at_hit.pos, imp.vel_out, imp.spin_out), aero=self.aero
+            )
+            if land is None or (over_net and clearance <= self.config.min_net_clearance_m):
+                return None
+            return (land.pos[0] - target_xy[0], land.pos[1] - target_xy[1])
+
+        length = math.sqrt(sum(c * c for c in normal0))
+        az = math.atan2(normal0[1], normal0[0])
+        el = math.asin(max(-1.0, min(1.0, normal0[2] / length)))
+        best = (math.inf, az, el)
+        h = 1e-3
+        for _ in range(iterations):
+            e = miss(az, el)
+            if e is None:
+                break
+            err = math.hypot(*e)
+            if err < best[0]:
+                best = (err, az, el)
+            if err < self.config.aim_tolerance_m:
+                break
+            ea, ee = miss(az + h, el), miss(az, el + h)
+            if ea is None or ee is None:
+                break
+            # Newton step on the 2x2 Jacobian of the landing miss in (az, el).
+            j11, j21 = (ea[0] - e[0]) / h, (ea[1] - e[1]) / h
+            j12, j22 = (ee[0] - e[0]) / h, (ee[1] - e[1]) / h
+            det = j11 * j22 - j12 * j21
+            if abs(det) < 1e-9:
+                break
+            da = -(j22 * e[0] - j12 * e[1]) / det
+            de = -(-j21 * e[0] + j11 * e[1]) / det
+            scale = min(1.0, 0.15 / max(abs(da), abs(de), 1e-12))
+            az, el = az + scale * da, el + scale * de
+        return normal(best[1], best[2]), best[0]
+
+    def serve_face_for_swing(
+        self, at_hit: BallState, racket_vel: Vec, player: int, target_xy: tuple[float, float], normal0: Vec
+    ) -> tuple[Vec, tuple[float, float], float] | None:
+        """A legal serve with a racket moving at `racket_vel`: the normal (`face_for_swing` aimed at a
+        first bounce on the server's court), that first bounce, and the second bounce's miss of
+        `target_xy`; None when no first bounce tried gives a legal serve."""
+        sign = side_sign(player)
+        best = None
+        for depth in (0.15, 0.22, 0.3, 0.45, 0.6):
+            for k in (0.0, 0.15, 0.3, 0.45):
+                first = (
+                    sign * (TABLE.half_length_m - depth),
+                    at_hit.pos[1] + k * (target_xy[1] - at_hit.pos[1]),
+                )
+                # From the given normal, then from level, closed and open faces toward the net.
+                for start in (normal0, (-sign, 0.0, 0.0), (-sign, 0.0, -0.4), (-sign, 0.0, 0.4)):
+                    n, miss = self.face_for_swing(at_hit, racket_vel, first, start, over_net=False)
+                    if miss <= 0.1:
+                        break
+                if miss > 0.1:
+                    continue
+                imp = hit(at_hit.vel, at_hit.spin, n, racket_vel, self.physics.paddle_restitution,
+                          self.physics.paddle_friction)  # fmt: skip
+                pred = predict(BallState(at_hit.t_s, at_hit.pos, imp.vel_out, imp.spin_out), self.physics,
+                               duration_s=2.5, max_bounces=2, aero=self.aero)  # fmt: skip
+                b = pred.bounces
+                if len(b) < 2 or b[0].side != player or b[1].side == player:
+                    continue
+                if pred.net_clearance_m is None or pred.net_clearance_m < SERVE_MIN_NET_CLEARANCE_M:
+                    continue
+                land = b[1].state.pos
+                err = math.hypot(land[0] - target_xy[0], land[1] - target_xy[1])
+                if best is None or err < best[2]:
+                    best = (n, first, err)
+        return best
 
     def plan_serve(self, at_hit: BallState, player: int, target_xy: tuple[float, float]) -> ShotPlan | None:
         """A serve from `at_hit`: first bounce on the server's court, then land as near `target_xy` as it can."""

@@ -36,6 +36,7 @@ class PlayerRuntime(Protocol):
         self, ball: BallState, target_xy, bounced, flight_time_range_s, max_speed, forehand, skill=None
     ) -> bool: ...
     def plan_serve(self, strike: BallState, target_xy: tuple[float, float]) -> bool: ...
+    def toss_point(self, t: float, toss_height_m: float) -> tuple[float, float, float] | None: ...
 
 
 class FloatingRuntime:
@@ -89,6 +90,10 @@ class FloatingRuntime:
     ) -> bool:
         plan = self.player.plan_and_follow(ball, target_xy, bounced, flight_time_range_s, max_speed, forehand)
         return plan is not None
+
+    def toss_point(self, t: float, toss_height_m: float) -> None:
+        """A floating paddle strikes wherever the ball is tossed."""
+        return None
 
     def plan_serve(self, strike: BallState, target_xy: tuple[float, float]) -> bool:
         plan = self.planner.plan_serve(strike, self.player.player, target_xy)

@@ -24,8 +24,11 @@ import numpy as np
 
 from sim_backend import racket
 from sim_backend.bundle import BundleError, Policy, Segment, Spec, load_bundle
+from sim_backend.dimensions import BALL, PADDLE, TABLE
 from sim_backend.flight import BallState, landing, predict, table_rebound
 from sim_backend.humanoid import mirror_action_map
+from sim_backend.planner import RacketPlanner
+from sim_backend.reach import Reach, ReachConfig
 from sim_backend.reference import (
     REPO,
     TRACKER_OBS,
@@ -60,6 +63,17 @@ class BallControlConfig:
     max_footwork_speed: float = 1.8  # footwork clips play at most this much faster than captured
 
 
+@dataclass
+class ReachGoal:
+    """The contact a stroke aims at (see `SkillController._face_goal`)."""
+
+    ball: BallState  # at the contact
+    target: tuple[float, float]
+    normal: np.ndarray  # racket normal toward the ball, re-solved each tick
+    swing: np.ndarray  # the reference paddle's velocity at the contact
+    face_sign: float  # +1: the forehand face meets the ball
+
+
 @dataclass(frozen=True)
 class StrokeChoice:
     skill: str
@@ -81,6 +95,16 @@ def _start_move(stroke: Stroke, ball_pos: np.ndarray, rot: np.ndarray, body: np.
     (facing `rot`, not yet aimed)."""
     start_root = rot @ stroke.clip.qpos[0, 0:3] + ball_pos - rot @ stroke.contact_pos
     return float(np.hypot(start_root[0] - body[0], start_root[1] - body[1]))
+
+
+# Serve strokes by how well the shipped tracker follows them (docs/training.md: paddle error at the
+# contact 5-7 cm for backhands, 35 cm for the forehand drive), in metres of move they are worth.
+SERVE_SKILL_COST_M = {
+    "backhand_drive": 0.0,
+    "backhand_push": 0.05,
+    "forehand_push": 0.1,
+    "forehand_drive": 0.4,
+}
 
 
 # The learned ball control's input (23) and output (4): see `ball_context` and `apply_residual`.
@@ -163,6 +187,7 @@ class BallControl:
         self.library = library
         self.physics = physics
         self.config = config
+        self.planner = RacketPlanner(physics)
 
     def strikable(self, ball: BallState, player_side: int, bounced: bool) -> list[BallState]:
         """The ball's predicted states after its bounce on `player_side`'s court, before any next bounce.
@@ -241,48 +266,49 @@ class BallControl:
         body_xy: np.ndarray,
         side: int,
         target_xy,
-    ) -> StrokeChoice | None:
-        """A serve: every fourth variation of the four drives and pushes, a few contact times and aims;
-        the one whose predicted ball bounces on `side`'s court and then nearest `target_xy` on the other."""
+    ) -> tuple[StrokeChoice, ReachGoal] | None:
+        """A serve and what its reach aims at: of every fourth variation of the four drives and pushes
+        and a few contact times, those the server reaches standing (within `max_serve_move_m`), nearest
+        first; the first whose reference swing, with some face (`serve_face_for_swing`), makes a legal
+        serve: first bounce on `side`'s court, then on the other near `target_xy`."""
         rot = rot_z(facing_yaw)
         body = np.array([body_xy[0], body_xy[1], 0.0])
-        best = None
-        own = 0 if side == 0 else 1
+        if target_xy is None:
+            target_xy = ((1.0 if side == 0 else -1.0) * TABLE.half_length_m / 2, 0.0)
+        candidates = []
         for sk in ("backhand_push", "forehand_push", "backhand_drive", "forehand_drive"):
             for stroke in self.library.strokes[sk][::4]:
                 for s in states:
                     if s.t_s - now_s - stroke.contact_s < -self.config.max_late_s:
                         continue
-                    b = np.asarray(s.pos)
-                    move = _start_move(stroke, b, rot, body)
-                    # The server stands still (the toss is too short a time to step).
-                    if move > self.config.max_serve_move_m:
-                        continue
-                    for d in np.linspace(-self.config.max_aim_yaw_rad, self.config.max_aim_yaw_rad, 7):
-                        yaw = facing_yaw + float(d)
-                        imp = self._impact(stroke, s, yaw)
-                        flight = predict(BallState(s.t_s, s.pos, imp.vel_out, imp.spin_out), self.physics,
-                                         duration_s=1.5, dt_s=0.01, max_bounces=2)  # fmt: skip
-                        bounces = flight.bounces
-                        if len(bounces) < 2 or bounces[0].side != own or bounces[1].side == own:
-                            continue
-                        if flight.net_clearance_m is None or flight.net_clearance_m <= 0:
-                            continue
-                        land = bounces[1].state.pos
-                        err = (
-                            0.0
-                            if target_xy is None
-                            else math.hypot(land[0] - target_xy[0], land[1] - target_xy[1])
-                        )
-                        # (a turn about z keeps the clip's contact height)
-                        cost = err + move + 0.5 * abs(s.pos[2] - stroke.contact_pos[2])
-                        if best is None or cost < best[0]:
-                            best = (cost, sk, stroke, s, yaw, (land[0], land[1]))
-        if best is None:
-            return None
-        _, sk, stroke, s, yaw, land = best
-        shift = Placement.at_contact(stroke, s.t_s, np.asarray(s.pos), yaw).shift
-        return StrokeChoice(sk, stroke, s.t_s, s, yaw, shift, land)
+                    move = _start_move(stroke, np.asarray(s.pos), rot, body)
+                    # The server stands still (the toss is too short a time to step); the reach does the rest.
+                    if move <= self.config.max_serve_move_m:
+                        candidates.append((move + 0.5 * abs(s.pos[2] - stroke.contact_pos[2]), sk, stroke, s))
+        # The two nearest of each skill, nearest first: the swings differ more between skills than within.
+        candidates.sort(key=lambda c: c[0])
+        per_skill: dict[str, int] = {}
+        tries = [
+            c
+            for c in candidates
+            if per_skill.setdefault(c[1], 0) < 2 and not per_skill.update({c[1]: per_skill[c[1]] + 1})
+        ]
+        guess = None
+        for _, sk, stroke, s in tries:
+            if guess is None:
+                plan = self.planner.plan_serve(s, side, target_xy)
+                guess = plan.impact.normal if plan is not None else ((1.0 if side == 0 else -1.0), 0.0, -0.3)
+            swing = rot @ stroke.contact_vel
+            found = self.planner.serve_face_for_swing(s, tuple(swing), side, target_xy, guess)
+            if found is None:
+                continue
+            n, first, _ = found
+            n = np.asarray(n)
+            shift = Placement.at_contact(stroke, s.t_s, np.asarray(s.pos), facing_yaw).shift
+            choice = StrokeChoice(sk, stroke, s.t_s, s, facing_yaw, shift, None)
+            face = 1.0 if np.dot(rot @ stroke.contact_normal, n) > 0 else -1.0
+            return choice, ReachGoal(s, first, n, swing, face)
+        return None
 
     def _impact(self, stroke: Stroke, at: BallState, yaw: float) -> racket.Impact:
         """The ball off the clip's paddle at contact, the clip turned to `yaw` (racket impact model)."""
@@ -327,6 +353,7 @@ class SkillController:
         side: int,
         player_index,
         facing_yaw: float,
+        reach: ReachConfig | None = ReachConfig(),
     ) -> None:
         self.latent_size = max(policy.obs_spec.size - TRACKER_OBS.size, 0)
         expected = (
@@ -360,6 +387,11 @@ class SkillController:
         # The learned ball control: anything with act((1, 23)) -> (1, 4) (a bundle, or a trainer's sampler).
         self.ball_policy = None
         self.body_xy: np.ndarray | None = None  # the pelvis on the floor at the last tick (world)
+        self.reach = Reach(library.config, reach) if reach is not None else None
+        self.reach_goal: dict | None = None
+        self.planner = self.control.planner
+        self.last_ref_hinges: np.ndarray | None = None
+        self.serve_plan: tuple[str, Stroke, ReachGoal] | None = None  # chosen with the toss
 
     def _ready_segment(self, t_s: float, shift: np.ndarray) -> Placement:
         ready = self.library.ready
@@ -374,8 +406,12 @@ class SkillController:
         shift = np.array([root[0] - nominal[0], root[1] - nominal[1], 0.0])
         self.reference = Reference(self._ready_segment(t_s, shift))
         self.choice = None
+        self.reach_goal = None
+        self.last_ref_hinges = None
         self.body_xy = root[0:2].copy()
         self.next_control_s = t_s
+        if self.reach is not None:
+            self.reach.reset()
 
     def plan(self, ball: BallState, bounced: bool, target_xy, skill: str | None, now_s: float) -> bool:
         states = self.control.strikable(ball, self.side, bounced)
@@ -406,6 +442,7 @@ class SkillController:
             ctx = ball_context(choice, now_s, self.facing_yaw, body, target_xy)
             choice = apply_residual(choice, self.ball_policy.act(ctx[None])[0], self.facing_yaw)
         self.choice = choice
+        self.reach_goal = self._face_goal(choice, target_xy)
         seg = choice.placement()
         footwork = self._footwork(seg, body, now_s)
         if footwork is not None:
@@ -414,6 +451,46 @@ class SkillController:
         else:
             ref.play(seg, now_s=now_s)
         return True
+
+    def _face_goal(self, choice: StrokeChoice, target_xy) -> ReachGoal | None:
+        """What the reach aims at for `choice`: the ball at the contact, the return's target (the
+        opponent's half's centre when None), and a first racket normal: that of the racket planner's
+        shot (flight times 0.35-1.1 s) whose racket speed along the normal is nearest the stroke's
+        reference swing. None when no shot reaches the target."""
+        if target_xy is None:
+            target_xy = ((-1.0 if self.side == 1 else 1.0) * TABLE.half_length_m / 2, 0.0)
+        at = choice.ball
+        dt = choice.t_contact_s - at.t_s
+        if abs(dt) > 1e-6:
+            pos = np.asarray(at.pos) + np.asarray(at.vel) * dt
+            at = BallState(choice.t_contact_s, tuple(pos), at.vel, at.spin)
+        swing = rot_z(choice.yaw) @ choice.stroke.contact_vel
+        face = rot_z(choice.yaw) @ choice.stroke.contact_normal
+        best = None
+        for t_flight in np.linspace(0.35, 1.1, 10):
+            plan = self.planner.plan_return(at, target_xy, (float(t_flight),) * 2, max_ball_speed_mps=30.0)
+            if plan is None:
+                continue
+            n = np.asarray(plan.impact.normal)
+            cost = abs(float(np.dot(plan.impact.racket_vel, n)) - float(np.dot(swing, n)))
+            if best is None or cost < best[0]:
+                best = (cost, n)
+        if best is None:
+            return None
+        n = best[1]
+        return ReachGoal(at, tuple(target_xy), n, swing, 1.0 if np.dot(face, n) > 0 else -1.0)
+
+    def _reach_target(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """The paddle centre and forehand-face normal the reach aims at: the face that sends the ball to
+        the target with the reference's swing velocity (re-solved from the last tick's face), or, with no
+        goal (serves), the ball's centre and the reference's own face."""
+        ch, g = self.choice, self.reach_goal
+        if g is None:
+            return np.asarray(ch.ball.pos) + np.asarray(ch.ball.vel) * (ch.t_contact_s - ch.ball.t_s), None
+        n, _ = self.planner.face_for_swing(g.ball, tuple(g.swing), g.target, tuple(g.normal))
+        g.normal = np.asarray(n)
+        d = BALL.radius_m + PADDLE.blade_half_thickness_m
+        return np.asarray(g.ball.pos) - d * g.normal, g.face_sign * g.normal
 
     def _footwork(self, seg: Placement, body: np.ndarray, now_s: float) -> Placement | None:
         """A side step (shuffle, or crossover for long moves) from the library, sped up to end by the
@@ -450,6 +527,50 @@ class SkillController:
             return Placement(fast, now_s - first / fast.clip.fps, self.facing_yaw, shift)
         return None
 
+    def serve_toss(
+        self, toss_height_m: float, strike_drop_m: float = 0.16
+    ) -> tuple[float, float, float] | None:
+        """Where to release a serve's toss: where the paddle of a serve stroke played from where the
+        body stands meets the ball (`strike_drop_m` above the release, falling), kept behind the end
+        line; of the candidates, the one needing the least move whose swing makes a legal serve with
+        some face. None when none does."""
+        rot = rot_z(self.facing_yaw)
+        body = (
+            self.body_xy if self.body_xy is not None else self.reference.sample(self.next_control_s)[0][0:2]
+        )
+        sign = -1.0 if self.side == 0 else 1.0
+        behind_x = sign * (TABLE.half_length_m + 0.03)
+        fall = -math.sqrt(max(2.0 * 9.81 * (toss_height_m - strike_drop_m), 0.0))
+        # The stroke starts at the release, at most `max_late_s` into its clip (see `BallControl.choose`).
+        time_to_strike = math.sqrt(2.0 * toss_height_m / 9.81) - fall / 9.81
+        late = self.control.config.max_late_s
+        target = (-sign * TABLE.half_length_m / 2, 0.0)
+        candidates = []
+        for sk in ("forehand_drive", "backhand_drive", "forehand_push", "backhand_push"):
+            for stroke in self.library.strokes[sk][::4]:
+                if stroke.contact_s - time_to_strike > late - 0.02:
+                    continue
+                start = rot @ stroke.clip.qpos[0, 0:3]
+                contact = rot @ stroke.contact_pos - np.array([start[0], start[1], 0.0])
+                contact[0:2] += body
+                move = max(0.0, sign * (behind_x - contact[0]))  # metres the strike is over the table
+                contact[0] = behind_x if move > 0 else contact[0]
+                candidates.append((move + SERVE_SKILL_COST_M[sk], move, sk, stroke, contact))
+        candidates.sort(key=lambda c: c[0])
+        self.serve_plan = None
+        for _, move, sk, stroke, contact in candidates:
+            if move > self.control.config.max_serve_move_m:
+                continue
+            at = BallState(0.0, tuple(contact), (0.0, 0.0, fall), (0.0, 0.0, 0.0))
+            swing = rot @ stroke.contact_vel
+            found = self.planner.serve_face_for_swing(at, tuple(swing), self.side, target, (-sign, 0.0, -0.3))
+            if found is not None:
+                n = np.asarray(found[0])
+                face = 1.0 if np.dot(rot @ stroke.contact_normal, n) > 0 else -1.0
+                self.serve_plan = (sk, stroke, ReachGoal(at, found[1], n, swing, face))
+                return float(contact[0]), float(contact[1]), float(contact[2] - strike_drop_m)
+        return None
+
     def plan_serve(self, strike: BallState, target_xy) -> bool:
         """Strike the tossed ball on its way down so that it bounces on the own court, then on the
         opponent's near `target_xy` (a legal serve): the stroke, contact time and aim are searched
@@ -457,11 +578,20 @@ class SkillController:
         now = max(self.next_control_s - self.control_dt_s, 0.0)
         body = self.body_xy if self.body_xy is not None else self.reference.sample(now)[0][0:2]
         pred = predict(strike, self.control.physics, duration_s=0.12, max_bounces=0)
-        choice = self.control.choose_serve(pred.states[::3], now, self.facing_yaw, body, self.side, target_xy)
-        if choice is None:
+        found = self.control.choose_serve(pred.states[::3], now, self.facing_yaw, body, self.side, target_xy)
+        if found is None and self.serve_plan is not None:
+            # The serve found when choosing the toss (aimed at the far half's centre).
+            sk, stroke, goal = self.serve_plan
+            s = min(pred.states, key=lambda st: abs(st.pos[2] - goal.ball.pos[2]))
+            shift = Placement.at_contact(stroke, s.t_s, np.asarray(s.pos), self.facing_yaw).shift
+            goal = ReachGoal(s, goal.target, goal.normal, goal.swing, goal.face_sign)
+            found = (StrokeChoice(sk, stroke, s.t_s, s, self.facing_yaw, shift, None), goal)
+        self.serve_plan = None
+        if found is None:
             return False
         self.reference.cancel_pending(now)
-        self.choice = choice
+        self.choice, self.reach_goal = found
+        choice = self.choice
         seg = choice.placement()
         self.reference.play(seg, now_s=now)
         return True
@@ -474,7 +604,15 @@ class SkillController:
         output back), so one policy plays both hands.
         """
         p = self.p
-        ref_q, ref_v, phase = self.reference.sample(t_s + self.control_dt_s)
+        t_next = t_s + self.control_dt_s
+        ref_q, ref_v, phase = self.reference.sample(t_next)
+        if self.reach is not None and self.choice is not None:
+            tc = self.choice.t_contact_s
+            w = self.reach.weight(t_next, tc)
+            if w > 0.0:
+                dw = (self.reach.weight(t_next + 1e-3, tc) - w) / 1e-3
+                ref_q[7:] = self.reach.applied(ref_q[7:], w)
+                ref_v[6:] += dw * self.reach.offset
         state = [
             data.qpos[p.root_qpos][None].copy(), data.qvel[p.root_qvel][None].copy(),
             data.qpos[p.joint_qpos][None].copy(), data.qvel[p.joint_qvel][None].copy(),
@@ -494,7 +632,18 @@ class SkillController:
         if self.next_control_s < t_s:
             self.next_control_s = t_s + self.control_dt_s
         self.body_xy = data.qpos[self.p.root_qpos][0:2].copy()
+        if self.reach is not None and self.choice is not None and t_s < self.choice.t_contact_s:
+            ch = self.choice
+            goal = self._reach_target()
+            bias = (
+                None if self.last_ref_hinges is None else data.qpos[self.p.joint_qpos] - self.last_ref_hinges
+            )
+            self.reach.update(
+                data.qpos[self.p.root_qpos], self.reference.sample(t_s)[0], self.reference.sample(ch.t_contact_s)[0],
+                *goal, bias=bias,
+            )  # fmt: skip
         obs, ref_q, ref_v = self.observe(t_s, data, paddle)
+        self.last_ref_hinges = ref_q[7:].copy()
         action = self.policy.act(obs[None])[0]
         if self.mirror is not None:
             perm, sign = self.mirror[1]

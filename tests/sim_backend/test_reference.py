@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sim_backend.ball_world import BallPhysics
 from sim_backend.bundle import BundleError
 from sim_backend.humanoid import PD_GAINS, REFERENCE_HEIGHT_M, PlayerConfig, joint_names, joint_ranges_rad
 from sim_backend.motion_clip import MotionClip
@@ -162,7 +163,7 @@ def test_the_shipped_tracker_loads_and_matches_the_player_observation():
     assert policy.kind == "imitation"
     world = build_body_world([PlayerConfig()])
     lib = StrokeLibrary.load()
-    SkillController(policy, lib, None, 0, world.players[0], 0.0)  # checks the observation spec
+    SkillController(policy, lib, BallPhysics(), 0, world.players[0], 0.0)  # checks the observation spec
     assert Path(policy.manifest["provenance"]["commit"])  # provenance is recorded
 
 
@@ -183,7 +184,7 @@ def test_a_bundle_with_another_observation_is_refused_by_name(tmp_path):
     policy = load_controller(path)
     world = build_body_world([PlayerConfig()])
     with pytest.raises(BundleError, match="expects observations"):
-        SkillController(policy, StrokeLibrary.load(), None, 0, world.players[0], 0.0)
+        SkillController(policy, StrokeLibrary.load(), BallPhysics(), 0, world.players[0], 0.0)
 
 
 @pytest.mark.parametrize("config", [PlayerConfig("left"), PlayerConfig("right", 1.9)])
@@ -224,7 +225,7 @@ def test_a_left_hander_sees_exactly_what_the_right_hander_would_in_the_mirror():
         config = PlayerConfig(hand)
         lib = StrokeLibrary.load(config=config)
         group = BodyGroup([config], [0])
-        ctl = SkillController(policy, lib, None, 0, group.world.players[0], 0.0)
+        ctl = SkillController(policy, lib, BallPhysics(), 0, group.world.players[0], 0.0)
         stroke = lib.strokes["forehand_drive"][5]
         ctl.reference = Reference(Placement(stroke, 0.0, 0.0, np.zeros(3)))
         # The body a few frames before the reference, moving as the clip does.
