@@ -133,7 +133,13 @@ def make_players(
 def _skill_controller(spec: PlayerSpec, side: int, planner: RacketPlanner, group, libraries: dict):
     """The stroke-playing controller of the humanoid on `side` (its bundle and the stroke library)."""
     from sim_backend.body_world import facing_yaw_rad
-    from sim_backend.skill_player import SkillController, StrokeLibrary, load_ball_control, load_controller
+    from sim_backend.skill_player import (
+        SkillController,
+        StrokeLibrary,
+        load_ball_control,
+        load_controller,
+        load_mixer,
+    )
 
     config = PlayerConfig(spec.handedness, spec.height_m)
     policy = load_controller(spec.controller or None)
@@ -141,6 +147,9 @@ def _skill_controller(spec: PlayerSpec, side: int, planner: RacketPlanner, group
         libraries[config] = StrokeLibrary.load(config=config)
     library = libraries[config]
     index = group.world.players[group.index_of_side[side]]
-    controller = SkillController(policy, library, planner.physics, side, index, facing_yaw_rad(side))
+    mixer = load_mixer(spec.controller or None)
+    controller = SkillController(
+        policy, library, planner.physics, side, index, facing_yaw_rad(side), mixer=mixer
+    )
     controller.ball_policy = load_ball_control(spec.controller or None)
     return controller

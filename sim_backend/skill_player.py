@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import mujoco
@@ -45,6 +45,7 @@ from sim_backend.tracking import TrackingLaw
 
 DEFAULT_CONTROLLER = REPO / "presets" / "controllers" / "tracker.npz"
 DEFAULT_BALL_CONTROL = REPO / "presets" / "controllers" / "ball_control.npz"
+DEFAULT_MIXER = REPO / "presets" / "controllers" / "mixer.npz"
 
 
 @dataclass(frozen=True)
@@ -342,8 +343,94 @@ class BallControl:
         return best[1], best[2]
 
 
+# The mixer (the paper's Eq. 8): PD targets a = phi * a_u + (1 - phi) * a_skill, joint by joint, where a_u
+# tracks the universal stroke (the best for the ball of any skill) and a_skill the commanded skill's.
+# phi is per joint group and follows a sigmoid in time around the contact, whose level and slope the
+# mixer picks per ball (see `blend_weights`).
+MIXER_GROUPS = ("legs", "torso", "shoulder", "elbow", "wrist")
+MIXER_CONTEXT = Spec(
+    (
+        *BALL_CONTEXT.segments,
+        Segment("universal_skill_one_hot", 5),
+        Segment("universal_contact_from_body", 3),
+        Segment("universal_lead_s", 1),
+    )
+)
+MIXER_ACTION = Spec((Segment("blend_level", len(MIXER_GROUPS)), Segment("blend_slope", len(MIXER_GROUPS))))
+MIXER_TIME_SCALE_S = 0.3
+
+
+def mixer_groups(config) -> np.ndarray:
+    """(31,) the MIXER_GROUPS index of each hinge: the playing arm's shoulder, elbow and wrist; the
+    legs; everything else (abdomen, neck, free arm) is the torso."""
+    from sim_backend.humanoid import joint_names
+
+    hand = config.handedness
+    out = []
+    for n in joint_names(config):
+        if n.startswith(f"{hand}_shoulder"):
+            out.append(2)
+        elif n.startswith(f"{hand}_elbow"):
+            out.append(3)
+        elif n.startswith(f"{hand}_wrist"):
+            out.append(4)
+        elif "hip" in n or "knee" in n or "ankle" in n:
+            out.append(0)
+        else:
+            out.append(1)
+    return np.array(out)
+
+
+def blend_weights(action: np.ndarray, t_from_contact_s: float) -> np.ndarray:
+    """(5,) phi per joint group at `t_from_contact_s` from the contact (phi = 1: all universal):
+    sigmoid(4 level - 2 + 4 slope t / 0.3 s), level and slope the mixer's action clipped to [-1, 1].
+    A zero action gives phi = 0.12 throughout: mostly the commanded skill."""
+    a = np.clip(np.asarray(action, float), -1.0, 1.0)
+    k = len(MIXER_GROUPS)
+    return 1.0 / (1.0 + np.exp(-(4.0 * a[:k] - 2.0 + 4.0 * a[k:] * t_from_contact_s / MIXER_TIME_SCALE_S)))
+
+
+def mixer_context(
+    skill_choice, universal_choice, now_s: float, facing_yaw: float, body_xy, target_xy
+) -> np.ndarray:
+    """(32,) float32: the skill stroke's ball context and what the universal stroke chose instead."""
+    from sim_backend.skills import SKILLS
+
+    rot = rot_z(facing_yaw)
+    one_hot = np.zeros(5)
+    one_hot[SKILLS.index(universal_choice.skill)] = 1.0
+    contact = rot_z(universal_choice.yaw) @ universal_choice.stroke.contact_pos + universal_choice.shift
+    origin = np.array([body_xy[0], body_xy[1], 0.0])
+    extra = np.concatenate(
+        [
+            one_hot,
+            rot.T @ (contact - origin),
+            [universal_choice.t_contact_s - now_s - universal_choice.stroke.contact_s],
+        ]
+    )
+    ctx = ball_context(skill_choice, now_s, facing_yaw, body_xy, target_xy)
+    return np.concatenate([ctx, extra]).astype(np.float32)
+
+
+class Track:
+    """One reference the tracker follows: the stroke it plays, and that stroke's reach."""
+
+    def __init__(self, reach: Reach | None) -> None:
+        self.reference: Reference | None = None
+        self.choice: StrokeChoice | None = None
+        self.goal: ReachGoal | None = None
+        self.reach = reach
+
+
 class SkillController:
-    """One humanoid's controller: tracking policy + reference + ball control; writes its actuators at 30 Hz."""
+    """One humanoid's controller: tracking policy + reference + ball control; writes its actuators at 30 Hz.
+
+    `skills`: "commanded" plays each shot's skill (the default); "universal" plays whichever stroke of
+    any skill suits the ball (the ASE-style baseline: one universal policy with a task policy on top).
+    `transition`: "blend" blends one reference into the next over at least 0.25 s; "explicit" switches
+    at once (the ET baseline). With a `mixer` (anything with act((1, 32)) -> (1, 10)) the controller
+    tracks both the commanded and the universal stroke and blends their PD targets joint by joint.
+    """
 
     def __init__(
         self,
@@ -354,7 +441,14 @@ class SkillController:
         player_index,
         facing_yaw: float,
         reach: ReachConfig | None = ReachConfig(),
+        skills: str = "commanded",
+        transition: str = "blend",
+        mixer=None,
     ) -> None:
+        if skills not in ("commanded", "universal"):
+            raise ValueError(f"skills must be 'commanded' or 'universal', got {skills!r}")
+        if transition not in ("blend", "explicit"):
+            raise ValueError(f"transition must be 'blend' or 'explicit', got {transition!r}")
         self.latent_size = max(policy.obs_spec.size - TRACKER_OBS.size, 0)
         expected = (
             Spec((*TRACKER_OBS.segments, Segment("latent", self.latent_size)))
@@ -362,6 +456,8 @@ class SkillController:
             else TRACKER_OBS
         )
         policy.check_observation(expected, who="the humanoid tracking player")
+        if mixer is not None and hasattr(mixer, "check_observation"):
+            mixer.check_observation(MIXER_CONTEXT, who="the mixer")
         self.policy = policy
         self.latent = np.zeros(self.latent_size, np.float32)
         if self.latent_size:
@@ -381,17 +477,36 @@ class SkillController:
         self.law = TrackingLaw(
             library.config, scale, bool(policy.manifest.get("velocity_feedforward", False))
         )
+        self.skills = skills
+        self.blend = (0.25, 1.0) if transition == "blend" else (1e-3, 1e6)  # (min blend s, move speed m/s)
         self.next_control_s = 0.0
-        self.reference: Reference | None = None
-        self.choice: StrokeChoice | None = None
         # The learned ball control: anything with act((1, 23)) -> (1, 4) (a bundle, or a trainer's sampler).
         self.ball_policy = None
+        self.mixer = mixer
+        self.mix_action = np.zeros(MIXER_ACTION.size)
+        self.phi = np.zeros(len(MIXER_GROUPS))  # the blend weights of the last tick
+        self.groups = mixer_groups(library.config)
         self.body_xy: np.ndarray | None = None  # the pelvis on the floor at the last tick (world)
-        self.reach = Reach(library.config, reach) if reach is not None else None
-        self.reach_goal: dict | None = None
+        n_tracks = 2 if mixer is not None else 1
+        self.tracks = [
+            Track(Reach(library.config, reach) if reach is not None else None) for _ in range(n_tracks)
+        ]
         self.planner = self.control.planner
         self.last_ref_hinges: np.ndarray | None = None
         self.serve_plan: tuple[str, Stroke, ReachGoal] | None = None  # chosen with the toss
+
+    # The commanded skill's track is the controller's reference and choice.
+    @property
+    def reference(self) -> Reference | None:
+        return self.tracks[0].reference
+
+    @reference.setter
+    def reference(self, value: Reference) -> None:
+        self.tracks[0].reference = value
+
+    @property
+    def choice(self) -> StrokeChoice | None:
+        return self.tracks[0].choice
 
     def _ready_segment(self, t_s: float, shift: np.ndarray) -> Placement:
         ready = self.library.ready
@@ -404,30 +519,20 @@ class SkillController:
         root = data.qpos[self.p.root_qpos][0:3]
         nominal = rot_z(self.facing_yaw) @ self.library.ready.clip.qpos[0, 0:3]
         shift = np.array([root[0] - nominal[0], root[1] - nominal[1], 0.0])
-        self.reference = Reference(self._ready_segment(t_s, shift))
-        self.choice = None
-        self.reach_goal = None
+        for tr in self.tracks:
+            tr.reference = Reference(self._ready_segment(t_s, shift.copy()), *self.blend)
+            tr.choice = tr.goal = None
+            if tr.reach is not None:
+                tr.reach.reset()
         self.last_ref_hinges = None
         self.body_xy = root[0:2].copy()
         self.next_control_s = t_s
-        if self.reach is not None:
-            self.reach.reset()
 
     def plan(self, ball: BallState, bounced: bool, target_xy, skill: str | None, now_s: float) -> bool:
         states = self.control.strikable(ball, self.side, bounced)
         return self._schedule(states, now_s, target_xy, skill)
 
-    def _schedule(self, states, now_s: float, target_xy, skill: str | None) -> bool:
-        ref = self.reference
-        ref.cancel_pending(now_s)
-        body = self.body_xy if self.body_xy is not None else ref.sample(now_s)[0][0:2]
-        cur = ref.current
-        settled = ref.previous is None or now_s >= ref.blend_start_s + ref.blend_s
-        if settled and now_s >= cur.t0_s + cur.stroke.clip.duration_s:
-            # Holding after a stroke: the held pose moves to where the body stands, so the next
-            # blend starts from the body rather than from where the last reference left it.
-            drift = body - ref.sample(now_s)[0][0:2]
-            cur.shift = cur.shift + np.array([drift[0], drift[1], 0.0])
+    def _choose(self, states, now_s: float, body, target_xy, skill: str | None) -> StrokeChoice | None:
         choice = self.control.choose(
             states, now_s, self.facing_yaw, body, target_xy, skill, self.lateral_sign
         )
@@ -436,21 +541,45 @@ class SkillController:
             choice = self.control.choose(
                 states, now_s, self.facing_yaw, body, target_xy, None, self.lateral_sign
             )
+        return choice
+
+    def _schedule(self, states, now_s: float, target_xy, skill: str | None) -> bool:
+        body = self.body_xy if self.body_xy is not None else self.reference.sample(now_s)[0][0:2]
+        for tr in self.tracks:
+            ref = tr.reference
+            ref.cancel_pending(now_s)
+            cur = ref.current
+            settled = ref.previous is None or now_s >= ref.blend_start_s + ref.blend_s
+            if settled and now_s >= cur.t0_s + cur.stroke.clip.duration_s:
+                # Holding after a stroke: the held pose moves to where the body stands, so the next
+                # blend starts from the body rather than from where the last reference left it.
+                drift = body - ref.sample(now_s)[0][0:2]
+                cur.shift = cur.shift + np.array([drift[0], drift[1], 0.0])
+        choice = self._choose(states, now_s, body, target_xy, None if self.skills == "universal" else skill)
         if choice is None:
             return False
         if self.ball_policy is not None:
             ctx = ball_context(choice, now_s, self.facing_yaw, body, target_xy)
             choice = apply_residual(choice, self.ball_policy.act(ctx[None])[0], self.facing_yaw)
-        self.choice = choice
-        self.reach_goal = self._face_goal(choice, target_xy)
-        seg = choice.placement()
-        footwork = self._footwork(seg, body, now_s)
-        if footwork is not None:
-            ref.play(footwork, now_s=now_s)
-            ref.play(seg)
-        else:
-            ref.play(seg, now_s=now_s)
+        choices = [choice]
+        if len(self.tracks) > 1:
+            universal = self._choose(states, now_s, body, target_xy, None) or choice
+            choices.append(universal)
+            ctx = mixer_context(choice, universal, now_s, self.facing_yaw, body, target_xy)
+            self.mix_action = np.asarray(self.mixer.act(ctx[None])[0], float)
+        for tr, ch in zip(self.tracks, choices, strict=True):
+            self._play(tr, ch, self._face_goal(ch, target_xy), body, now_s)
         return True
+
+    def _play(self, tr: Track, choice: StrokeChoice, goal: ReachGoal | None, body, now_s: float) -> None:
+        tr.choice, tr.goal = choice, goal
+        seg = choice.placement()
+        footwork = self._footwork(tr.reference, seg, body, now_s)
+        if footwork is not None:
+            tr.reference.play(footwork, now_s=now_s)
+            tr.reference.play(seg)
+        else:
+            tr.reference.play(seg, now_s=now_s)
 
     def _face_goal(self, choice: StrokeChoice, target_xy) -> ReachGoal | None:
         """What the reach aims at for `choice`: the ball at the contact, the return's target (the
@@ -480,11 +609,11 @@ class SkillController:
         n = best[1]
         return ReachGoal(at, tuple(target_xy), n, swing, 1.0 if np.dot(face, n) > 0 else -1.0)
 
-    def _reach_target(self) -> tuple[np.ndarray, np.ndarray | None]:
+    def _reach_target(self, tr: Track) -> tuple[np.ndarray, np.ndarray | None]:
         """The paddle centre and forehand-face normal the reach aims at: the face that sends the ball to
         the target with the reference's swing velocity (re-solved from the last tick's face), or, with no
-        goal (serves), the ball's centre and the reference's own face."""
-        ch, g = self.choice, self.reach_goal
+        goal, the ball's centre and the reference's own face."""
+        ch, g = tr.choice, tr.goal
         if g is None:
             return np.asarray(ch.ball.pos) + np.asarray(ch.ball.vel) * (ch.t_contact_s - ch.ball.t_s), None
         n, _ = self.planner.face_for_swing(g.ball, tuple(g.swing), g.target, tuple(g.normal))
@@ -492,17 +621,14 @@ class SkillController:
         d = BALL.radius_m + PADDLE.blade_half_thickness_m
         return np.asarray(g.ball.pos) - d * g.normal, g.face_sign * g.normal
 
-    def _footwork(self, seg: Placement, body: np.ndarray, now_s: float) -> Placement | None:
+    def _footwork(self, ref: Reference, seg: Placement, body: np.ndarray, now_s: float) -> Placement | None:
         """A side step (shuffle, or crossover for long moves) from the library, sped up to end by the
         stroke's start, when the stroke starts far to the side of the body; None when none fits."""
         cfg = self.control.config
         rot = rot_z(self.facing_yaw)
         start_root = seg.sample(seg.t0_s)[0][0:3]
         d = rot.T @ np.array([start_root[0] - body[0], start_root[1] - body[1], 0.0])
-        if (
-            abs(d[1]) < cfg.footwork_min_m
-            or self.reference.current.stroke.clip.skill in self.library.footwork
-        ):
+        if abs(d[1]) < cfg.footwork_min_m or ref.current.stroke.clip.skill in self.library.footwork:
             return None
         side = "left" if d[1] > 0 else "right"
         time_left = seg.t0_s + cfg.footwork_overlap_s - now_s
@@ -589,30 +715,33 @@ class SkillController:
         self.serve_plan = None
         if found is None:
             return False
-        self.reference.cancel_pending(now)
-        self.choice, self.reach_goal = found
-        choice = self.choice
-        seg = choice.placement()
-        self.reference.play(seg, now_s=now)
+        for tr in self.tracks:  # (both tracks serve alike)
+            tr.reference.cancel_pending(now)
+            tr.choice, tr.goal = found[0], replace(found[1])
+            tr.reference.play(found[0].placement(), now_s=now)
         return True
 
-    def observe(self, t_s: float, data: mujoco.MjData, paddle) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The policy's input (observation and latent) and the reference (qpos, qvel) of the next tick.
+    def observe(
+        self, t_s: float, data: mujoco.MjData, paddle, track: Track | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The policy's input (observation and latent) and the reference (qpos, qvel) of the next tick,
+        for `track` (the commanded skill's by default).
 
         The tracker was trained on a right-handed body: a left-hander's state and reference are
         mirrored in the x-z plane into a right-hander's before the policy sees them (`act` mirrors its
         output back), so one policy plays both hands.
         """
+        tr = track or self.tracks[0]
         p = self.p
         t_next = t_s + self.control_dt_s
-        ref_q, ref_v, phase = self.reference.sample(t_next)
-        if self.reach is not None and self.choice is not None:
-            tc = self.choice.t_contact_s
-            w = self.reach.weight(t_next, tc)
+        ref_q, ref_v, phase = tr.reference.sample(t_next)
+        if tr.reach is not None and tr.choice is not None:
+            tc = tr.choice.t_contact_s
+            w = tr.reach.weight(t_next, tc)
             if w > 0.0:
-                dw = (self.reach.weight(t_next + 1e-3, tc) - w) / 1e-3
-                ref_q[7:] = self.reach.applied(ref_q[7:], w)
-                ref_v[6:] += dw * self.reach.offset
+                dw = (tr.reach.weight(t_next + 1e-3, tc) - w) / 1e-3
+                ref_q[7:] = tr.reach.applied(ref_q[7:], w)
+                ref_v[6:] += dw * tr.reach.offset
         state = [
             data.qpos[p.root_qpos][None].copy(), data.qvel[p.root_qvel][None].copy(),
             data.qpos[p.joint_qpos][None].copy(), data.qvel[p.joint_qvel][None].copy(),
@@ -632,23 +761,39 @@ class SkillController:
         if self.next_control_s < t_s:
             self.next_control_s = t_s + self.control_dt_s
         self.body_xy = data.qpos[self.p.root_qpos][0:2].copy()
-        if self.reach is not None and self.choice is not None and t_s < self.choice.t_contact_s:
-            ch = self.choice
-            goal = self._reach_target()
-            bias = (
-                None if self.last_ref_hinges is None else data.qpos[self.p.joint_qpos] - self.last_ref_hinges
-            )
-            self.reach.update(
-                data.qpos[self.p.root_qpos], self.reference.sample(t_s)[0], self.reference.sample(ch.t_contact_s)[0],
-                *goal, bias=bias,
-            )  # fmt: skip
-        obs, ref_q, ref_v = self.observe(t_s, data, paddle)
-        self.last_ref_hinges = ref_q[7:].copy()
-        action = self.policy.act(obs[None])[0]
-        if self.mirror is not None:
-            perm, sign = self.mirror[1]
-            action = sign * action[perm]
-        data.ctrl[self.p.actuator_ids] = self.law.ctrl(ref_q[7:], ref_v[6:], action)
+        root = data.qpos[self.p.root_qpos]
+        # The body's lag behind what it was sent last tick (the same for both tracks).
+        bias = None if self.last_ref_hinges is None else data.qpos[self.p.joint_qpos] - self.last_ref_hinges
+        obs, refs = [], []
+        for tr in self.tracks:
+            ch = tr.choice
+            if tr.reach is not None and ch is not None and t_s < ch.t_contact_s:
+                tr.reach.update(
+                    root, tr.reference.sample(t_s)[0], tr.reference.sample(ch.t_contact_s)[0],
+                    *self._reach_target(tr), bias=bias,
+                )  # fmt: skip
+            o, ref_q, ref_v = self.observe(t_s, data, paddle, tr)
+            obs.append(o)
+            refs.append((ref_q, ref_v))
+        actions = self.policy.act(np.stack(obs))
+        ctrls, hinges = [], []
+        for action, (ref_q, ref_v) in zip(actions, refs, strict=True):
+            if self.mirror is not None:
+                perm, sign = self.mirror[1]
+                action = sign * action[perm]
+            ctrls.append(self.law.ctrl(ref_q[7:], ref_v[6:], action))
+            hinges.append(ref_q[7:])
+        if len(ctrls) == 1:
+            ctrl, sent = ctrls[0], hinges[0]
+        else:
+            # Eq. 8: phi on the universal track, 1 - phi on the commanded skill's, joint by joint.
+            ch = self.tracks[0].choice
+            self.phi = blend_weights(self.mix_action, t_s - ch.t_contact_s) if ch is not None else np.zeros(5)
+            w = self.phi[self.groups]
+            ctrl = w * ctrls[1] + (1 - w) * ctrls[0]
+            sent = w * hinges[1] + (1 - w) * hinges[0]
+        self.last_ref_hinges = np.asarray(sent, float).copy()
+        data.ctrl[self.p.actuator_ids] = ctrl
         return True
 
 
@@ -690,6 +835,11 @@ def load_controller(path: str | Path | None) -> Policy:
     return policy
 
 
+def load_mixer(tracker_path: str | Path | None, path: str | Path = DEFAULT_MIXER) -> Policy | None:
+    """The mixer trained with this tracker, or None (the commanded skill alone)."""
+    return _load_tied(tracker_path, path, "mixer", MIXER_CONTEXT, "the mixer")
+
+
 def load_ball_control(
     tracker_path: str | Path | None, path: str | Path = DEFAULT_BALL_CONTROL
 ) -> Policy | None:
@@ -698,15 +848,20 @@ def load_ball_control(
     A residual learned on one tracker's errors is wrong for another: the bundle records the sha256 of
     the tracker it was trained with, and only that tracker gets it.
     """
+    return _load_tied(tracker_path, path, "ball_control", BALL_CONTEXT, "the ball control")
+
+
+def _load_tied(tracker_path, path, kind: str, spec: Spec, who: str) -> Policy | None:
+    """A bundle of `kind` trained on top of one tracker: None when absent or tied to another tracker."""
     import hashlib
 
     path = Path(path)
     if not path.exists():
         return None
     policy = load_bundle(path)
-    if policy.kind != "ball_control":
-        raise BundleError(f"{path}: a {policy.kind!r} bundle where a 'ball_control' one belongs")
-    policy.check_observation(BALL_CONTEXT, who="the ball control")
+    if policy.kind != kind:
+        raise BundleError(f"{path}: a {policy.kind!r} bundle where a {kind!r} one belongs")
+    policy.check_observation(spec, who=who)
     tracker = Path(tracker_path) if tracker_path else DEFAULT_CONTROLLER
     if hashlib.sha256(tracker.read_bytes()).hexdigest() != policy.manifest.get("tracker_sha256"):
         return None

@@ -159,6 +159,28 @@ def ball_control(balls: int, tracker: Path, out: Path, seed: int) -> dict:
     return {"bundle": str(path), "balls": learner.balls, "reward": last.get("reward")}
 
 
+def mixer(balls: int, tracker: Path, out: Path, seed: int) -> dict:
+    """Train (or, with balls=0, just export) the mixer on top of `tracker`; bundle in `out`."""
+    from dataclasses import replace
+
+    from sim_backend.skill_player import load_controller
+    from training.mixer import MixerConfig, MixerLearner, export_mixer
+    from training.rl.checkpoint import saved_config
+
+    config = MixerConfig(seed=seed, balls_per_update=min(512, max(balls, 32)))
+    saved = saved_config(out / "checkpoint.pt")
+    if saved is not None:
+        config = MixerConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items()})
+    learner = MixerLearner(load_controller(tracker), config, out)
+    history = []
+    if balls > learner.balls:
+        learner.config = replace(learner.config, total_balls=balls)
+        history = learner.train()
+    path = export_mixer(learner, out / "mixer.npz", tracker, " ".join(sys.argv), _commit())
+    last = history[-1] if history else {}
+    return {"bundle": str(path), "balls": learner.balls, "reward": last.get("reward")}
+
+
 def humanoid_sheet(path: Path, tracker: str, points: int = 12, seeds: range = range(4, 24)) -> Path | None:
     """Matches of a floating server against a humanoid on `tracker`, seed after seed until the humanoid
     touches the ball at least twice: a contact sheet of its strokes (None if it never does)."""
@@ -280,6 +302,16 @@ def main() -> None:
     bc.add_argument("--tracker", default="presets/controllers/tracker.npz")
     bc.add_argument("--out", default="runs/ball_control")
     bc.add_argument("--seed", type=int, default=0)
+    mx = sub.add_parser(
+        "mixer",
+        help="learn the mixer (joint-wise blend of the commanded and the universal stroke) in the drill",
+    )
+    mx.add_argument(
+        "--balls", type=int, default=6144, help="balls to train on (0: export the run's checkpoint)"
+    )
+    mx.add_argument("--tracker", default="presets/controllers/tracker.npz")
+    mx.add_argument("--out", default="runs/mixer")
+    mx.add_argument("--seed", type=int, default=0)
     ev = sub.add_parser(
         "evaluate-skills",
         help="the skill level's drill and metrics -> docs/results/skills.md and skills.json",
@@ -308,6 +340,8 @@ def main() -> None:
         print(json.dumps(result, default=str))
     elif args.command == "ball-control":
         print(json.dumps(ball_control(args.balls, Path(args.tracker), Path(args.out), args.seed)))
+    elif args.command == "mixer":
+        print(json.dumps(mixer(args.balls, Path(args.tracker), Path(args.out), args.seed)))
     elif args.command == "evaluate-skills":
         print(
             json.dumps(

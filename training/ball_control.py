@@ -97,6 +97,24 @@ class _Sampler:
 
 
 class BallControlLearner:
+    """PPO as a contextual bandit in the drill: one decision per ball (the ball-control residual).
+
+    Subclasses change what is decided (`context_spec`, `action_spec`, `attach`) and how it is scored
+    (`reward`): training.mixer.MixerLearner.
+    """
+
+    context_spec = BALL_CONTEXT
+    action_spec = BALL_ACTION
+
+    def attach(self, controller: SkillController, sampler) -> None:
+        controller.ball_policy = sampler
+
+    def make_controller(self, group, physics) -> SkillController:
+        return SkillController(self.tracker, self.library, physics, 0, group.world.players[0], 0.0)
+
+    def reward(self, rec: StrokeRecord) -> float:
+        return ball_reward(rec, self.config)
+
     def __init__(
         self,
         tracker,
@@ -114,9 +132,13 @@ class BallControlLearner:
         self.device = pick_device(config.device)
         torch.manual_seed(config.seed)
         self.library = StrokeLibrary.load()
-        self.normalizer = RunningNormalizer(BALL_CONTEXT.size).to(self.device)
+        self.normalizer = RunningNormalizer(self.context_spec.size).to(self.device)
         self.policy = ActorCritic(
-            BALL_CONTEXT.size, BALL_ACTION.size, config.hidden_sizes, config.activation, config.action_std
+            self.context_spec.size,
+            self.action_spec.size,
+            config.hidden_sizes,
+            config.activation,
+            config.action_std,
         ).to(self.device)
         self.optimizer = torch.optim.Adam(self.policy.parameters(), lr=config.learning_rate)
         self.generator = torch.Generator().manual_seed(config.seed)
@@ -146,8 +168,8 @@ class BallControlLearner:
         sampler = _Sampler(self)
 
         def make(group, physics):
-            c = SkillController(self.tracker, self.library, physics, 0, group.world.players[0], 0.0)
-            c.ball_policy = sampler
+            c = self.make_controller(group, physics)
+            self.attach(c, sampler)
             return c
 
         def progress(b: int) -> None:
@@ -173,7 +195,7 @@ class BallControlLearner:
             actions = torch.stack([samples[k][1] for k in keys])
             old_logp = torch.stack([samples[k][2] for k in keys])
             rewards = torch.tensor(
-                [ball_reward(strokes[k], cfg) for k in keys], dtype=torch.float32, device=self.device
+                [self.reward(strokes[k]) for k in keys], dtype=torch.float32, device=self.device
             )
             self.normalizer.update(obs)
             stats = self._update(obs, actions, old_logp, rewards)

@@ -1,0 +1,109 @@
+"""The mixer, learned: per ball, how the commanded skill's stroke and the universal one blend, joint by joint.
+
+The paper's mixer omega^m(z^u, phi | s, b, delta, y) blends the universal policy's action with the
+commanded skill policy's by a per-joint weight phi (Eq. 8), all other policies frozen. Here both
+actions come from the one frozen tracker, following two references: the commanded skill's stroke and
+the universal stroke (the best for the ball of any skill, which the analytic ball control picks: our
+z^u). The mixer sees the commanded stroke's ball context and what the universal choice would do
+(sim_backend.skill_player.MIXER_CONTEXT) and picks, once per ball, a level and a slope per joint group
+(legs, torso, shoulder, elbow, wrist) of phi's sigmoid in time around the contact
+(sim_backend.skill_player.blend_weights). One decision per ball: PPO as a contextual bandit, as for the
+ball-control residual (training.ball_control).
+
+Reward, the paper's r = 0.8 r_paddle + 0.8 r_ball + 0.2 r_style: the paddle and ball terms as in
+training.ball_control, and for r_style the probability that the stroke is the commanded skill's under
+a style discriminator of that skill fitted on the reference clips. These discriminators are a separate
+fit (L2 1.0) from the evaluation's test discriminators (L2 0.3, training.evaluation.metrics), which
+never enter training. Without the style term the mixer would simply play the universal stroke: it
+hits more balls (docs/results/skills.md, the universal baseline) but not the commanded skill.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from sim_backend.motion_clip import load_clip
+from sim_backend.reference import DEFAULT_MOTIONS
+from sim_backend.skill_player import MIXER_ACTION, MIXER_CONTEXT, SkillController
+from training.ball_control import BallControlConfig, BallControlLearner
+from training.evaluation.drill import StrokeRecord
+from training.evaluation.metrics import TestDiscriminators
+
+
+@dataclass(frozen=True)
+class MixerConfig(BallControlConfig):
+    total_balls: int = 6144
+    style_weight: float = 0.2
+    upright_weight: float = 0.0
+    style_l2: float = 1.0
+
+
+def style_discriminators(l2: float, motions: Path = DEFAULT_MOTIONS) -> TestDiscriminators:
+    """Per-skill logistic discriminators on the clips (the training side's: see the module docstring)."""
+    entries = json.loads((motions / "manifest.json").read_text())["clips"]
+    return TestDiscriminators([load_clip(motions / e["file"]) for e in entries], l2=l2)
+
+
+def mixer_reward(rec: StrokeRecord, cfg: MixerConfig, style: TestDiscriminators) -> float:
+    d = 0.0 if rec.hit else rec.closest_m
+    r = cfg.paddle_weight * math.exp(-(d**2) / (2 * cfg.paddle_sigma_m**2)) if math.isfinite(d) else 0.0
+    if rec.good:
+        r += cfg.ball_weight * math.exp(-(rec.landing_error_m**2) / (2 * cfg.landing_sigma_m**2))
+    if rec.hit and rec.window is not None and not rec.fell:
+        r += cfg.style_weight * style.probability(rec.skill, rec.window)
+    return r
+
+
+class MixerLearner(BallControlLearner):
+    context_spec = MIXER_CONTEXT
+    action_spec = MIXER_ACTION
+
+    def __init__(self, tracker, config: MixerConfig, run_dir, **kw) -> None:
+        super().__init__(tracker, config, run_dir, **kw)
+        self.style = style_discriminators(config.style_l2)
+
+    def make_controller(self, group, physics) -> SkillController:
+        return SkillController(
+            self.tracker, self.library, physics, 0, group.world.players[0], 0.0, mixer=_Placeholder()
+        )
+
+    def attach(self, controller: SkillController, sampler) -> None:
+        controller.mixer = sampler
+
+    def reward(self, rec: StrokeRecord) -> float:
+        return mixer_reward(rec, self.config, self.style)
+
+
+class _Placeholder:
+    """Stands for the mixer until the sampler is attached (the controller needs one to track twice)."""
+
+    def act(self, ctx):  # pragma: no cover - replaced before any ball
+        raise RuntimeError("the mixer sampler was not attached")
+
+
+def export_mixer(learner: MixerLearner, path, tracker_path, command: str, commit: str) -> Path:
+    """The mixer as a `mixer` bundle, tied to the tracker it was trained with (its sha256)."""
+    import hashlib
+
+    from training.export import export_actor
+
+    manifest = {
+        "name": "mixer",
+        "kind": "mixer",
+        "skill": None,
+        "control_hz": 30.0,
+        "groups": ["legs", "torso", "shoulder", "elbow", "wrist"],
+        "tracker_sha256": hashlib.sha256(Path(tracker_path).read_bytes()).hexdigest(),
+        "provenance": {
+            "command": command,
+            "config": asdict(learner.config),
+            "commit": commit,
+            "balls": learner.balls,
+            "wall_clock_s": learner.wall_s,
+            "tracker": str(tracker_path),
+        },
+    }
+    return export_actor(path, learner.policy, learner.normalizer, MIXER_CONTEXT, MIXER_ACTION, manifest)
