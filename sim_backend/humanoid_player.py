@@ -139,7 +139,7 @@ class HumanoidRuntime:
         if self.controller is None:
             return None
         self._take_up(t)
-        return self.controller.serve_toss(toss_height_m)
+        return self.controller.serve_toss(toss_height_m, self.group.paddle(self.side).pos)
 
     def plan_serve(self, strike: BallState, target_xy: tuple[float, float]) -> bool:
         """Serve: strike the tossed ball on its way down so that it bounces on the own court first."""

@@ -654,12 +654,13 @@ class SkillController:
         return None
 
     def serve_toss(
-        self, toss_height_m: float, strike_drop_m: float = 0.16
+        self, toss_height_m: float, paddle_pos=None, strike_drop_m: float = 0.16, clear_m: float = 0.11
     ) -> tuple[float, float, float] | None:
         """Where to release a serve's toss: where the paddle of a serve stroke played from where the
         body stands meets the ball (`strike_drop_m` above the release, falling), kept behind the end
-        line; of the candidates, the one needing the least move whose swing makes a legal serve with
-        some face. None when none does."""
+        line and at least `clear_m` beside the paddle at `paddle_pos` (so the rising ball misses it); of
+        the candidates, the one needing the least move whose swing makes a legal serve with some face.
+        None when none does."""
         rot = rot_z(self.facing_yaw)
         body = (
             self.body_xy if self.body_xy is not None else self.reference.sample(self.next_control_s)[0][0:2]
@@ -686,6 +687,11 @@ class SkillController:
         self.serve_plan = None
         for _, move, sk, stroke, contact in candidates:
             if move > self.control.config.max_serve_move_m:
+                continue
+            if (
+                paddle_pos is not None
+                and math.hypot(contact[0] - paddle_pos[0], contact[1] - paddle_pos[1]) < clear_m
+            ):
                 continue
             at = BallState(0.0, tuple(contact), (0.0, 0.0, fall), (0.0, 0.0, 0.0))
             swing = rot @ stroke.contact_vel

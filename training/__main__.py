@@ -181,6 +181,27 @@ def mixer(balls: int, tracker: Path, out: Path, seed: int) -> dict:
     return {"bundle": str(path), "balls": learner.balls, "reward": last.get("reward")}
 
 
+def rally_sheet(path: Path, tracker: str = "", points: int = 6, seeds: range = range(0, 12)) -> Path | None:
+    """Rallies between two humanoids on the shipped controllers: the seed whose recording has the most
+    humanoid paddle contacts (serves and returns), as a contact sheet (None if none touches the ball)."""
+    from sim_backend.match import simulate
+    from sim_backend.settings import MatchSettings, PlayerSpec
+    from training.evaluation.sheet import stroke_sheet
+
+    best = None
+    for seed in seeds:
+        rec = simulate(
+            MatchSettings(mode="rally", points=points, seed=seed,
+                          players=(PlayerSpec("humanoid", controller=tracker), PlayerSpec("humanoid", controller=tracker)))
+        )  # fmt: skip
+        returns = sum(e["kind"] == "hit" for e in rec.events)
+        if best is None or returns > best[0]:
+            best = (returns, rec)
+    if best is None or best[0] == 0:
+        return None
+    return stroke_sheet(best[1], path)
+
+
 def humanoid_sheet(path: Path, tracker: str, points: int = 12, seeds: range = range(4, 24)) -> Path | None:
     """Matches of a floating server against a humanoid on `tracker`, seed after seed until the humanoid
     touches the ball at least twice: a contact sheet of its strokes (None if it never does)."""
@@ -201,33 +222,41 @@ def humanoid_sheet(path: Path, tracker: str, points: int = 12, seeds: range = ra
 
 
 def evaluate_skills(
-    controllers: list[str], balls: int, hard_balls: int, seed: int, out: Path, motions: Path
+    controllers: list[str],
+    balls: int,
+    hard_balls: int,
+    seed: int,
+    out: Path,
+    motions: Path,
+    tracker: Path | None = None,
+    ball_control: Path | None = None,
+    mixer: Path | None = None,
+    sheets: bool = True,
 ) -> dict:
-    """Evaluate each `NAME=BUNDLE` (default: the shipped tracker) and write the report."""
+    """Evaluate each `NAME=TRACKER[+BALL_CONTROL]`, or by default ours and the baselines on `tracker`,
+    `ball_control` and `mixer` (default: the shipped ones; a residual or mixer tied to another tracker is
+    left out), and write the report. With a residual, a row without it is added (the pipeline's install
+    decision). `sheets`: also the stroke and rally contact sheets."""
     from sim_backend.bundle import BundleError
     from sim_backend.motion_clip import load_clip
     from sim_backend.reference import StrokeLibrary
     from sim_backend.skill_player import (
-        DEFAULT_BALL_CONTROL,
         DEFAULT_CONTROLLER,
         load_ball_control,
         load_controller,
+        load_mixer,
     )
-    from training.evaluation.report import evaluate_controller, write_report
+    from training.evaluation.report import blend_figure, evaluate_controller, write_report
 
     if balls < 1 or hard_balls < 1:
         raise SystemExit("error: --balls and --hard-balls must be at least 1")
-    pairs = controllers or (
-        [f"ours={DEFAULT_CONTROLLER}+{DEFAULT_BALL_CONTROL}", f"analytic ball control={DEFAULT_CONTROLLER}"]
-        if DEFAULT_BALL_CONTROL.exists()
-        else [f"ours (analytic ball control)={DEFAULT_CONTROLLER}"]
-    )
     library = StrokeLibrary.load(motions)
     clips = [
         load_clip(motions / e["file"]) for e in json.loads((motions / "manifest.json").read_text())["clips"]
     ]
-    results = []
-    for pair in pairs:
+    # (name, tracker, ball control, mixer, skills, transition)
+    rows: list[tuple] = []
+    for pair in controllers:
         name, sep, path = pair.partition("=")
         if not sep:
             name, path = Path(pair).stem, pair
@@ -241,26 +270,69 @@ def evaluate_skills(
                     raise BundleError(f"{ball_path}: missing, or trained with another tracker than {path}")
         except BundleError as e:
             raise SystemExit(f"error: --controller {pair}: {e}") from None
-        print(f"evaluating {name} ({pair}) on {balls} + {hard_balls} balls", file=sys.stderr, flush=True)
-        results.append(evaluate_controller(name, policy, library, clips, balls, hard_balls, seed, ball))
-    notes = []
-    controllers_dir = DEFAULT_CONTROLLER.parent
-    if not (controllers_dir / "mixer.npz").exists():
-        notes.append(
-            "- No mixer is trained yet, so there is no blend-weight figure (the paper's Figure 8) and no "
-            "explicit-transition (ET) baseline to set against it."
+        rows.append((name, policy, ball, None, "commanded", "blend"))
+    if not rows:
+        # Ours and the two baselines on the shipped tracker (docs/results/skills.md says what each is).
+        tracker = tracker or DEFAULT_CONTROLLER
+        policy = load_controller(tracker)
+        ball = load_ball_control(tracker, *([ball_control] if ball_control else []))
+        mix = load_mixer(tracker, *([mixer] if mixer else []))
+        if mix is not None:
+            rows.append(("ours: skill + universal, mixer", policy, ball, mix, "commanded", "blend"))
+        rows += [
+            ("commanded skill only (no mixer)", policy, ball, None, "commanded", "blend"),
+            ("ET: explicit transitions", policy, ball, None, "commanded", "explicit"),
+            ("ASE-style: universal only", policy, ball, None, "universal", "blend"),
+        ]
+        if ball is not None:
+            rows.append(("commanded skill, analytic ball control", policy, None, None, "commanded", "blend"))
+    results = []
+    for name, policy, ball, mixer, skills, transition in rows:
+        print(f"evaluating {name} on {balls} + {hard_balls} balls", file=sys.stderr, flush=True)
+        results.append(
+            evaluate_controller(
+                name, policy, library, clips, balls, hard_balls, seed, ball, mixer, skills, transition
+            )
         )
-    if not (controllers_dir / "baseline_universal_task.npz").exists():
+    notes = [
+        "- *commanded skill only*: the tracker follows the commanded skill's stroke (the analytic ball",
+        "  control's choice of variation, timing, placement and aim, with the reach); one stroke blends into",
+        "  the next over at least 0.25 s.",
+        "- *ET*: the same, but each new stroke replaces the last at once (the paper's explicit transitions).",
+        "- *ASE-style*: no per-skill experts: whichever stroke of any skill suits the ball, whatever the",
+        "  command (the universal policy with a task policy on top). It runs on the same tracker; no separate",
+        "  latent policy was trained, so it shows the cost of ignoring the command, not ASE's mode collapse.",
+    ]
+    if any(r[3] is not None for r in rows):
+        notes += [
+            "- *ours*: the commanded stroke and the universal one tracked side by side, PD targets blended",
+            "  joint by joint by the learned mixer (Eq. 8); its blend weights are in mixer_blend.png.",
+        ]
+    else:
         notes.append(
-            "- The ASE-style baseline (one universal latent policy with a task policy on top) is not trained yet."
+            "- No mixer is installed (presets/controllers/mixer.npz), so there is no blend-weight figure."
         )
-    notes_text = ("## Not in this report\n\n" + "\n".join(notes)) if notes else ""
+    notes_text = "## What the rows are\n\n" + "\n".join(notes)
     js, md = write_report(results, out, notes_text)
-    sheet = humanoid_sheet(out / "humanoid_strokes.png", pairs[0].partition("=")[2].partition("+")[0])
+    figure = None
+    for r in results:
+        if r["training_balls"].get("mixer_actions"):
+            acts = r["training_balls"]["mixer_actions"]
+            figure = blend_figure(acts, out / "mixer_blend.png",
+                                  f"mixer blend weights (phi = 1: universal), mean over {len(acts)} balls")  # fmt: skip
+    for r in results:  # (the figure has them; the printed summary need not)
+        for key in ("training_balls", "hard_balls"):
+            r[key].pop("mixer_actions", None)
+    sheet = rally = None
+    if sheets:
+        sheet = humanoid_sheet(out / "humanoid_strokes.png", str(tracker or DEFAULT_CONTROLLER))
+        rally = rally_sheet(out / "humanoid_rally.png", str(tracker or DEFAULT_CONTROLLER))
     return {
         "json": str(js),
         "markdown": str(md),
         "sheet": str(sheet),
+        "rally_sheet": str(rally),
+        "blend_figure": str(figure),
         "results": [{k: r[k] for k in ("name", "training_balls", "hard_balls")} for r in results],
     }
 
@@ -302,6 +374,20 @@ def main() -> None:
     bc.add_argument("--tracker", default="presets/controllers/tracker.npz")
     bc.add_argument("--out", default="runs/ball_control")
     bc.add_argument("--seed", type=int, default=0)
+    sl = sub.add_parser(
+        "skill-level",
+        help="the whole skill level from scratch in resumable stages (tracker, ball control, mixer, evaluation)",
+    )
+    sl.add_argument("--out", default="runs/skill_level")
+    sl.add_argument("--clip-samples", type=int, default=4_000_000)
+    sl.add_argument("--sequence-samples", type=int, default=2_000_000)
+    sl.add_argument("--balls", type=int, default=12_288, help="ball-control training balls")
+    sl.add_argument("--mixer-balls", type=int, default=6144)
+    sl.add_argument("--eval-balls", type=int, default=1000)
+    sl.add_argument("--envs", type=int, default=64)
+    sl.add_argument(
+        "--install", action="store_true", help="copy the bundles and the report into presets/ and docs/"
+    )
     mx = sub.add_parser(
         "mixer",
         help="learn the mixer (joint-wise blend of the commanded and the universal stroke) in the drill",
@@ -321,6 +407,12 @@ def main() -> None:
         help="a tracking bundle, optionally with a ball-control bundle, to evaluate (repeatable); default: the "
         "shipped tracker with and without the shipped ball control",
     )  # fmt: skip
+    ev.add_argument("--tracker", default=None, help="the default rows' tracker (default: the shipped one)")
+    ev.add_argument("--ball-control", default=None, help="the default rows' ball-control residual")
+    ev.add_argument(
+        "--mixer", default=None, help="the default rows' mixer (default: the shipped one, if any)"
+    )
+    ev.add_argument("--no-sheets", action="store_true", help="skip the stroke and rally contact sheets")
     ev.add_argument("--balls", type=int, default=1000, help="balls from the training distribution")
     ev.add_argument("--hard-balls", type=int, default=1000, help="balls from the hard distribution")
     ev.add_argument("--seed", type=int, default=0)
@@ -336,25 +428,18 @@ def main() -> None:
         from training.pipeline import skill_level
 
         result = skill_level(Path(args.out), args.clip_samples, args.sequence_samples, args.balls, args.eval_balls,
-                             args.install, envs=args.envs)  # fmt: skip
+                             args.install, envs=args.envs, mixer_balls=args.mixer_balls)  # fmt: skip
         print(json.dumps(result, default=str))
     elif args.command == "ball-control":
         print(json.dumps(ball_control(args.balls, Path(args.tracker), Path(args.out), args.seed)))
     elif args.command == "mixer":
         print(json.dumps(mixer(args.balls, Path(args.tracker), Path(args.out), args.seed)))
     elif args.command == "evaluate-skills":
-        print(
-            json.dumps(
-                evaluate_skills(
-                    args.controller,
-                    args.balls,
-                    args.hard_balls,
-                    args.seed,
-                    Path(args.out),
-                    Path(args.motions),
-                )
-            )
-        )
+        opt = {k: Path(v) if v else None for k, v in (("tracker", args.tracker), ("ball_control", args.ball_control),
+                                                      ("mixer", args.mixer))}  # fmt: skip
+        result = evaluate_skills(args.controller, args.balls, args.hard_balls, args.seed, Path(args.out),
+                                 Path(args.motions), **opt, sheets=not args.no_sheets)  # fmt: skip
+        print(json.dumps(result))
     elif args.command == "smoke":
         print(json.dumps(smoke(args.samples, Path(args.out), args.envs, args.seed)))
     elif args.command == "imitate":

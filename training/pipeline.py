@@ -5,9 +5,10 @@
 2. tracker, sequence mode: the same run continued on chained, shifted and rotated clips, as the
    runtime plays them;
 3. ball control: the residual on the analytic stroke choice, in the drill;
-4. evaluate-skills: the drill's report for the tracker with and without the learned residual;
-5. with --install: the tracker (and the residual, where the drill says it helps) copied into
-   presets/controllers/, the report into docs/results/.
+4. mixer: the joint-wise blend of the commanded and the universal stroke, in the drill;
+5. evaluate-skills: the drill's report for ours and the baselines, and without the residual;
+6. with --install: the tracker (and the residual and the mixer, where the drill says they help)
+   copied into presets/controllers/, the report into docs/results/.
 
 Each stage runs in its own directory under `--out` and resumes from its checkpoint; a finished
 stage leaves a `done.json` and is skipped on the next call, so an interrupted pipeline is re-run
@@ -49,8 +50,10 @@ def skill_level(
     install: bool = False,
     motions: Path = Path("presets/motions"),
     envs: int = 64,
+    mixer_balls: int = 6144,
+    sheets: bool = True,
 ) -> dict:
-    from training.__main__ import ball_control, evaluate_skills, imitate
+    from training.__main__ import ball_control, evaluate_skills, imitate, mixer
 
     out.mkdir(parents=True, exist_ok=True)
     tracker_dir = out / "tracker"
@@ -78,35 +81,49 @@ def skill_level(
     ball_dir = out / "ball_control"
     log["ball_control"] = _stage(out, "ball_control", lambda: ball_control(balls, tracker, ball_dir, 0))
     ball = ball_dir / "ball_control.npz"
+    mixer_dir = out / "mixer"
+    log["mixer"] = _stage(out, "mixer", lambda: mixer(mixer_balls, tracker, mixer_dir, 0))
+    mix = mixer_dir / "mixer.npz"
     results = out / "results"
     log["evaluate"] = _stage(
         out,
         "evaluate",
-        lambda: evaluate_skills(
-            [f"ours={tracker}+{ball}", f"analytic ball control={tracker}"],
-            eval_balls,
-            eval_balls,
-            0,
-            results,
-            motions,
-        ),
+        lambda: evaluate_skills([], eval_balls, eval_balls, 0, results, motions, tracker, ball, mix, sheets),
     )
     if install:
-        # The learned residual ships only where the drill says it helps (more good returns, then contacts).
-        report = json.loads((results / "skills.json").read_text())["results"]
-        score = [
-            (r["training_balls"]["good_returns"], r["training_balls"]["paddle_contacts"]) for r in report
-        ]
+        # The residual and the mixer ship only where the drill says they help (more good returns, then
+        # more contacts) against the row without them.
+        report = {
+            r["name"]: r["training_balls"]
+            for r in json.loads((results / "skills.json").read_text())["results"]
+        }
+
+        def score(name: str) -> tuple:
+            r = report.get(name)
+            return (-1, -1) if r is None else (r["good_returns"], r["paddle_contacts"])
+
         presets = Path(__file__).resolve().parents[1] / "presets" / "controllers"
         copies = [(tracker, presets / "tracker.npz")]
-        if score[0] > score[1]:
-            copies.append((ball, presets / "ball_control.npz"))
-        else:
-            (presets / "ball_control.npz").unlink(missing_ok=True)
+        for wins, src, dst in (
+            (score("commanded skill only (no mixer)") > score("commanded skill, analytic ball control"), ball,
+             presets / "ball_control.npz"),
+            (score("ours: skill + universal, mixer") > score("commanded skill only (no mixer)"), mix,
+             presets / "mixer.npz"),
+        ):  # fmt: skip
+            if wins:
+                copies.append((src, dst))
+            else:
+                dst.unlink(missing_ok=True)
         docs = Path(__file__).resolve().parents[1] / "docs" / "results"
         copies += [
             (results / n, docs / n)
-            for n in ("skills.json", "skills.md", "humanoid_strokes.png")
+            for n in (
+                "skills.json",
+                "skills.md",
+                "humanoid_strokes.png",
+                "humanoid_rally.png",
+                "mixer_blend.png",
+            )
             if (results / n).exists()
         ]
         for src, dst in copies:

@@ -48,3 +48,22 @@ def test_the_residual_moves_the_contact_point_turns_and_retimes_the_stroke():
     np.testing.assert_allclose(ctx[3:6], [5.0, 0.0, -1.0], atol=1e-6)
     np.testing.assert_allclose(ctx[9:11], [2.82, -0.2], atol=1e-6)
     assert ctx[11 + 3] == 1.0  # backhand_drive's place in the one-hot (SKILLS order)
+
+
+def test_the_mixer_reward_is_the_papers_weights_with_the_style_term_on_touched_strokes():
+    from training.mixer import MixerConfig, mixer_reward
+
+    class Style:  # a discriminator that gives every stroke probability 0.25
+        def probability(self, skill, window):
+            return 0.25
+
+    cfg = MixerConfig()  # 0.8 paddle, 0.8 ball, 0.2 style; no upright term
+    window = np.zeros((19, 31))
+    good = StrokeRecord(
+        "forehand_drive", (1.0, 0.0), True, hit=True, good=True, landing_xy=(1.3, 0.0), window=window
+    )
+    assert math.isclose(mixer_reward(good, cfg, Style()), 0.8 + 0.8 * math.exp(-0.5) + 0.2 * 0.25)
+    missed = StrokeRecord("forehand_drive", (1.0, 0.0), True, closest_m=0.2)
+    assert math.isclose(mixer_reward(missed, cfg, Style()), 0.8 * math.exp(-2.0))
+    fell = StrokeRecord("forehand_drive", (1.0, 0.0), True, hit=True, window=window, fell=True)
+    assert math.isclose(mixer_reward(fell, cfg, Style()), 0.8)

@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 from sim_backend.bundle import load_bundle
-from sim_backend.skill_player import load_ball_control
+from sim_backend.skill_player import load_ball_control, load_mixer
 from training.pipeline import skill_level
 
 
@@ -15,7 +15,16 @@ def test_the_skill_level_pipeline_runs_every_stage_and_skips_finished_ones(
 ) -> None:
     monkeypatch.chdir(Path(__file__).resolve().parents[2])
     out = tmp_path / "sl"
-    log = skill_level(out, clip_samples=2048, sequence_samples=1024, balls=32, eval_balls=12, envs=8)
+    sizes = dict(
+        clip_samples=2048,
+        sequence_samples=1024,
+        balls=32,
+        eval_balls=12,
+        envs=8,
+        mixer_balls=32,
+        sheets=False,
+    )
+    log = skill_level(out, **sizes)
     tracker = load_bundle(out / "tracker" / "imitation_universal.npz")
     assert tracker.kind == "imitation" and tracker.manifest["velocity_feedforward"] is True
     # Both tracker stages are recorded launches of the one run directory.
@@ -27,11 +36,31 @@ def test_the_skill_level_pipeline_runs_every_stage_and_skips_finished_ones(
     assert ball is not None and ball.manifest["provenance"]["balls"] >= 32
     report = json.loads((out / "results" / "skills.json").read_text())
     names = [r["name"] for r in report["results"]]
-    assert names == ["ours", "analytic ball control"]
+    mixer = load_mixer(out / "tracker" / "imitation_universal.npz", out / "mixer" / "mixer.npz")
+    assert mixer is not None and mixer.manifest["provenance"]["balls"] >= 32
+    assert names == [
+        "ours: skill + universal, mixer",
+        "commanded skill only (no mixer)",
+        "ET: explicit transitions",
+        "ASE-style: universal only",
+        "commanded skill, analytic ball control",
+    ]
     for r in report["results"]:
         assert r["training_balls"]["balls"] == 12 and r["hard_balls"]["balls"] == 12
     # Interrupted or not, a second call finds every stage done and changes nothing.
     before = (out / "results" / "skills.json").read_bytes()
-    again = skill_level(out, clip_samples=2048, sequence_samples=1024, balls=32, eval_balls=12, envs=8)
+    again = skill_level(out, **sizes)
     assert again == json.loads(json.dumps(log, default=str))
     assert (out / "results" / "skills.json").read_bytes() == before
+
+
+def test_the_skill_level_command_is_on_the_command_line() -> None:
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run(
+        [sys.executable, "-m", "training", "skill-level", "--help"], cwd=root, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr
+    assert "--mixer-balls" in out.stdout and "--install" in out.stdout

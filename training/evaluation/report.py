@@ -95,6 +95,25 @@ def contact_precision(policy: Policy, clips: list[MotionClip]) -> dict[str, dict
     return out
 
 
+class _Logged:
+    """A mixer whose every decision is kept (for the blend-weight figure)."""
+
+    def __init__(self, mixer) -> None:
+        self.mixer = mixer
+        self.actions: list[np.ndarray] = []
+
+    def check_observation(self, spec, who: str = "") -> None:
+        self.mixer.check_observation(spec, who)
+
+    def act(self, ctx: np.ndarray) -> np.ndarray:
+        a = self.mixer.act(ctx)
+        self.actions.append(np.asarray(a[0], float).copy())
+        return a
+
+
+_PRECISION: dict[int, dict] = {}
+
+
 def evaluate_controller(
     name: str,
     policy: Policy,
@@ -104,11 +123,18 @@ def evaluate_controller(
     hard_balls: int,
     seed: int,
     ball_policy: Policy | None = None,
+    mixer: Policy | None = None,
+    skills: str = "commanded",
+    transition: str = "blend",
 ) -> dict:
+    """One row of the report: the drill on both distributions with this controller set-up (see
+    sim_backend.skill_player.SkillController for `skills`, `transition` and `mixer`)."""
     disc = TestDiscriminators(clips)
+    logged = _Logged(mixer) if mixer is not None else None
 
     def make(group, physics):
-        c = SkillController(policy, library, physics, 0, group.world.players[0], 0.0)
+        c = SkillController(policy, library, physics, 0, group.world.players[0], 0.0, skills=skills,
+                            transition=transition, mixer=logged)  # fmt: skip
         c.ball_policy = ball_policy
         return c
 
@@ -116,6 +142,9 @@ def evaluate_controller(
         "name": name,
         "bundle": policy.manifest.get("name"),
         "ball_control": "learned residual" if ball_policy is not None else "analytic",
+        "skills": skills,
+        "transition": transition,
+        "mixer": mixer.manifest.get("provenance") if mixer is not None else None,
         "provenance": policy.manifest.get("provenance", {}),
         "ball_control_provenance": ball_policy.manifest.get("provenance")
         if ball_policy is not None
@@ -125,9 +154,50 @@ def evaluate_controller(
         start = time.perf_counter()
         result = run_drill(PlayerConfig(), make, n, spec, seed=seed)
         out[key] = summarize(result, clips, disc) | {"wall_s": round(time.perf_counter() - start, 1)}
+        if logged is not None:
+            out[key]["mixer_actions"] = [a.round(4).tolist() for a in logged.actions]
+            logged.actions = []
     out["test_discriminator_train_accuracy"] = disc.train_accuracy
-    out["tracking_precision"] = contact_precision(policy, clips)
+    if id(policy) not in _PRECISION:  # (the same tracker in every row: measured once)
+        _PRECISION[id(policy)] = contact_precision(policy, clips)
+    out["tracking_precision"] = _PRECISION[id(policy)]
     return out
+
+
+def blend_figure(actions: list[list[float]], path: Path, title: str = "") -> Path:
+    """The paper's Figure 8: the mixer's mean blend weight phi (1 = universal) per joint group from 0.4 s
+    before the planned contact to 0.2 s after, over the balls it decided."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from sim_backend.skill_player import MIXER_GROUPS, blend_weights
+
+    t = np.linspace(-0.4, 0.2, 61)
+    phi = np.array(
+        [[blend_weights(np.asarray(a), float(x)) for x in t] for a in actions]
+    )  # (balls, t, groups)
+    mean, std = phi.mean(0), phi.std(0)
+    fig, ax = plt.subplots(figsize=(6.0, 3.4))
+    for g, name in enumerate(MIXER_GROUPS):
+        style = "-" if name in ("shoulder", "elbow", "wrist") else ":"
+        ax.plot(t, mean[:, g], style, label=name, linewidth=1.6)
+        if style == "-":
+            ax.fill_between(t, mean[:, g] - std[:, g], mean[:, g] + std[:, g], alpha=0.12)
+    ax.axvline(0.0, color="grey", linewidth=0.8)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("time from contact (s)")
+    ax.set_ylabel("blend weight phi (1 = universal)")
+    ax.set_title(title or f"mixer blend weights, mean over {len(actions)} balls", fontsize=10)
+    ax.legend(fontsize=8, ncol=3)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with atomic_write(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def _fmt(v, digits=2) -> str:
@@ -141,7 +211,17 @@ def write_report(results: list[dict], out_dir: Path, notes: str = "") -> tuple[P
     js = out_dir / "skills.json"
     md = out_dir / "skills.md"
     with atomic_write(js) as tmp:
-        tmp.write_text(json.dumps({"results": results, "targets": TARGETS, "paper": PAPER}, indent=1) + "\n")
+        slim = [
+            {
+                **r,
+                **{
+                    k: {kk: vv for kk, vv in r[k].items() if kk != "mixer_actions"}
+                    for k in ("training_balls", "hard_balls")
+                },
+            }
+            for r in results
+        ]
+        tmp.write_text(json.dumps({"results": slim, "targets": TARGETS, "paper": PAPER}, indent=1) + "\n")
     lines = [
         "# Skill level: evaluation",
         "",
