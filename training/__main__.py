@@ -135,50 +135,43 @@ def imitate(
     }
 
 
-def ball_control(balls: int, tracker: Path, out: Path, seed: int) -> dict:
-    """Train (or, with balls=0, just export) the ball-control residual of `tracker`; bundle in `out`."""
+def _bandit(
+    balls: int, tracker: Path, out: Path, seed: int, learner_cls, config_cls, export, bundle: str
+) -> dict:
+    """Train (or, with balls=0, just export) a one-decision-per-ball learner on top of `tracker`."""
     from dataclasses import replace
 
     from sim_backend.skill_player import load_controller
-    from training.ball_control import BallControlConfig, BallControlLearner, export_ball_control
     from training.rl.checkpoint import saved_config
 
-    config = BallControlConfig(seed=seed, balls_per_update=min(512, max(balls, 32)))
+    config = config_cls(seed=seed, balls_per_update=min(512, max(balls, 32)))
     saved = saved_config(out / "checkpoint.pt")
     if saved is not None:
         # A run resumes (or is exported) with the settings it was started with.
-        config = BallControlConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items()})
-    learner = BallControlLearner(load_controller(tracker), config, out)
-    if balls > learner.balls:
-        learner.config = replace(learner.config, total_balls=balls)
-        history = learner.train()
-    else:
-        history = []
-    path = export_ball_control(learner, out / "ball_control.npz", tracker, " ".join(sys.argv), _commit())
-    last = history[-1] if history else {}
-    return {"bundle": str(path), "balls": learner.balls, "reward": last.get("reward")}
-
-
-def mixer(balls: int, tracker: Path, out: Path, seed: int) -> dict:
-    """Train (or, with balls=0, just export) the mixer on top of `tracker`; bundle in `out`."""
-    from dataclasses import replace
-
-    from sim_backend.skill_player import load_controller
-    from training.mixer import MixerConfig, MixerLearner, export_mixer
-    from training.rl.checkpoint import saved_config
-
-    config = MixerConfig(seed=seed, balls_per_update=min(512, max(balls, 32)))
-    saved = saved_config(out / "checkpoint.pt")
-    if saved is not None:
-        config = MixerConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items()})
-    learner = MixerLearner(load_controller(tracker), config, out)
+        config = config_cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items()})
+    learner = learner_cls(load_controller(tracker), config, out)
     history = []
     if balls > learner.balls:
         learner.config = replace(learner.config, total_balls=balls)
         history = learner.train()
-    path = export_mixer(learner, out / "mixer.npz", tracker, " ".join(sys.argv), _commit())
+    path = export(learner, out / bundle, tracker, " ".join(sys.argv), _commit())
     last = history[-1] if history else {}
     return {"bundle": str(path), "balls": learner.balls, "reward": last.get("reward")}
+
+
+def ball_control(balls: int, tracker: Path, out: Path, seed: int) -> dict:
+    """Train (or, with balls=0, just export) the ball-control residual of `tracker`; bundle in `out`."""
+    from training.ball_control import BallControlConfig, BallControlLearner, export_ball_control
+
+    return _bandit(balls, tracker, out, seed, BallControlLearner, BallControlConfig, export_ball_control,
+                   "ball_control.npz")  # fmt: skip
+
+
+def mixer(balls: int, tracker: Path, out: Path, seed: int) -> dict:
+    """Train (or, with balls=0, just export) the mixer on top of `tracker`; bundle in `out`."""
+    from training.mixer import MixerConfig, MixerLearner, export_mixer
+
+    return _bandit(balls, tracker, out, seed, MixerLearner, MixerConfig, export_mixer, "mixer.npz")
 
 
 def rally_sheet(path: Path, tracker: str = "", points: int = 6, seeds: range = range(0, 12)) -> Path | None:

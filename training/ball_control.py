@@ -256,20 +256,19 @@ class BallControlLearner:
         return {"policy_loss": pl / k, "value_loss": vl / k}
 
 
-def export_ball_control(
-    learner: BallControlLearner, path: str | Path, tracker_path: str | Path, command: str, commit: str
-) -> Path:
-    """The learned residual as a `ball_control` bundle, tied to the tracker it was trained with (its sha256)."""
+def export_bandit(learner: BallControlLearner, path: str | Path, tracker_path: str | Path, command: str,
+                  commit: str, kind: str, **manifest_extra) -> Path:  # fmt: skip
+    """A bandit learner's policy as a `kind` bundle, tied to the tracker it was trained with (its sha256)."""
     import hashlib
 
     from training.export import export_actor
 
     manifest = {
-        "name": "ball_control",
-        "kind": "ball_control",
+        "name": kind,
+        "kind": kind,
         "skill": None,
         "control_hz": 30.0,
-        "residual_scale": [0.15, 0.15, 0.2, 0.08],
+        **manifest_extra,
         "tracker_sha256": hashlib.sha256(Path(tracker_path).read_bytes()).hexdigest(),
         "provenance": {
             "command": command,
@@ -280,4 +279,14 @@ def export_ball_control(
             "tracker": str(tracker_path),
         },
     }
-    return export_actor(path, learner.policy, learner.normalizer, BALL_CONTEXT, BALL_ACTION, manifest)
+    return export_actor(
+        path, learner.policy, learner.normalizer, learner.context_spec, learner.action_spec, manifest
+    )
+
+
+def export_ball_control(
+    learner: BallControlLearner, path: str | Path, tracker_path: str | Path, command: str, commit: str
+) -> Path:
+    """The learned residual as a `ball_control` bundle."""
+    return export_bandit(learner, path, tracker_path, command, commit, "ball_control",
+                         residual_scale=[0.15, 0.15, 0.2, 0.08])  # fmt: skip

@@ -22,13 +22,13 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 from sim_backend.motion_clip import load_clip
 from sim_backend.reference import DEFAULT_MOTIONS
-from sim_backend.skill_player import MIXER_ACTION, MIXER_CONTEXT, SkillController
-from training.ball_control import BallControlConfig, BallControlLearner
+from sim_backend.skill_player import MIXER_ACTION, MIXER_CONTEXT, MIXER_GROUPS, SkillController
+from training.ball_control import BallControlConfig, BallControlLearner, export_bandit
 from training.evaluation.drill import StrokeRecord
 from training.evaluation.metrics import TestDiscriminators
 
@@ -86,24 +86,4 @@ class _Placeholder:
 
 def export_mixer(learner: MixerLearner, path, tracker_path, command: str, commit: str) -> Path:
     """The mixer as a `mixer` bundle, tied to the tracker it was trained with (its sha256)."""
-    import hashlib
-
-    from training.export import export_actor
-
-    manifest = {
-        "name": "mixer",
-        "kind": "mixer",
-        "skill": None,
-        "control_hz": 30.0,
-        "groups": ["legs", "torso", "shoulder", "elbow", "wrist"],
-        "tracker_sha256": hashlib.sha256(Path(tracker_path).read_bytes()).hexdigest(),
-        "provenance": {
-            "command": command,
-            "config": asdict(learner.config),
-            "commit": commit,
-            "balls": learner.balls,
-            "wall_clock_s": learner.wall_s,
-            "tracker": str(tracker_path),
-        },
-    }
-    return export_actor(path, learner.policy, learner.normalizer, MIXER_CONTEXT, MIXER_ACTION, manifest)
+    return export_bandit(learner, path, tracker_path, command, commit, "mixer", groups=list(MIXER_GROUPS))

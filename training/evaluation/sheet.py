@@ -34,7 +34,12 @@ def stroke_sheet(
         ]
         images = render_frames(rec, frames, width, height)
         y = r * (height + label_h)
-        skill = e.get("skill") or "?"
+        before = [
+            x
+            for x in rec.events
+            if x["t"] <= e["t"] and x is not e and x["kind"] in ("serve", "hit", "bounce")
+        ]
+        skill = e.get("skill") or ("serve" if before and before[-1]["kind"] == "serve" else "?")
         draw.text((4, y + 3), f"hit {r + 1}: player {e.get('player')} ({skill}) at t = {e['t']:.2f} s; frames at "
                   + ", ".join(f"{dt:+.2f}" for dt in OFFSETS_S) + " s", fill="black")  # fmt: skip
         for c, img in enumerate(images):
