@@ -375,7 +375,7 @@ def main() -> None:
     sl.add_argument("--clip-samples", type=int, default=4_000_000)
     sl.add_argument("--sequence-samples", type=int, default=2_000_000)
     sl.add_argument("--balls", type=int, default=12_288, help="ball-control training balls")
-    sl.add_argument("--mixer-balls", type=int, default=6144)
+    sl.add_argument("--mixer-balls", type=int, default=12_288)
     sl.add_argument("--eval-balls", type=int, default=1000)
     sl.add_argument("--envs", type=int, default=64)
     sl.add_argument(
@@ -386,7 +386,7 @@ def main() -> None:
         help="learn the mixer (joint-wise blend of the commanded and the universal stroke) in the drill",
     )
     mx.add_argument(
-        "--balls", type=int, default=6144, help="balls to train on (0: export the run's checkpoint)"
+        "--balls", type=int, default=12_288, help="balls to train on (0: export the run's checkpoint)"
     )
     mx.add_argument("--tracker", default="presets/controllers/tracker.npz")
     mx.add_argument("--out", default="runs/mixer")

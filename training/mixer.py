@@ -35,7 +35,7 @@ from training.evaluation.metrics import TestDiscriminators
 
 @dataclass(frozen=True)
 class MixerConfig(BallControlConfig):
-    total_balls: int = 6144
+    total_balls: int = 12_288
     style_weight: float = 0.2
     upright_weight: float = 0.0
     style_l2: float = 1.0

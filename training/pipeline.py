@@ -12,7 +12,7 @@
 
 Each stage runs in its own directory under `--out` and resumes from its checkpoint; a finished
 stage leaves a `done.json` and is skipped on the next call, so an interrupted pipeline is re-run
-with the same command. At the defaults it takes about 1.5 h on two CPU cores.
+with the same command. At the defaults it takes about 2.5 h on two CPU cores.
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ def skill_level(
     install: bool = False,
     motions: Path = Path("presets/motions"),
     envs: int = 64,
-    mixer_balls: int = 6144,
+    mixer_balls: int = 12_288,
     sheets: bool = True,
 ) -> dict:
     from training.__main__ import ball_control, evaluate_skills, imitate, mixer

@@ -182,14 +182,18 @@ def blend_figure(actions: list[list[float]], path: Path, title: str = "") -> Pat
     fig, ax = plt.subplots(figsize=(6.0, 3.4))
     for g, name in enumerate(MIXER_GROUPS):
         style = "-" if name in ("shoulder", "elbow", "wrist") else ":"
-        ax.plot(t, mean[:, g], style, label=name, linewidth=1.6)
+        (line,) = ax.plot(t, mean[:, g], style, label=name, linewidth=1.6)
         if style == "-":
-            ax.fill_between(t, mean[:, g] - std[:, g], mean[:, g] + std[:, g], alpha=0.12)
+            ax.fill_between(
+                t, mean[:, g] - std[:, g], mean[:, g] + std[:, g], alpha=0.12, color=line.get_color()
+            )
     ax.axvline(0.0, color="grey", linewidth=0.8)
     ax.set_ylim(0, 1)
     ax.set_xlabel("time from contact (s)")
     ax.set_ylabel("blend weight phi (1 = universal)")
     ax.set_title(title or f"mixer blend weights, mean over {len(actions)} balls", fontsize=10)
+    ax.text(0.99, 0.97, "bands: one standard deviation over balls", transform=ax.transAxes, ha="right", va="top",
+            fontsize=7, color="grey")  # fmt: skip
     ax.legend(fontsize=8, ncol=3)
     ax.grid(alpha=0.3)
     fig.tight_layout()
