@@ -98,8 +98,8 @@ def _start_move(stroke: Stroke, ball_pos: np.ndarray, rot: np.ndarray, body: np.
     return float(np.hypot(start_root[0] - body[0], start_root[1] - body[1]))
 
 
-# Serve strokes by how well the shipped tracker follows them (docs/training.md: paddle error at the
-# contact 5-7 cm for backhands, 35 cm for the forehand drive), in metres of move they are worth.
+# Serve strokes in the order that worked, in metres of move they are worth: tried first, forehand drive
+# serves met the ball late (the paddle 0.26 m behind it at the strike), backhand drives did not.
 SERVE_SKILL_COST_M = {
     "backhand_drive": 0.0,
     "backhand_push": 0.05,

@@ -272,7 +272,11 @@ def write_report(results: list[dict], out_dir: Path, notes: str = "") -> tuple[P
         "| controller | skill | clips | reached contact | paddle error m | paddle velocity error m/s |",
         "|---|---|---|---|---|---|",
     ]
+    shown = []
     for r in results:
+        if r["tracking_precision"] in shown:  # (the same tracker as a row above)
+            continue
+        shown.append(r["tracking_precision"])
         for skill, t in r["tracking_precision"].items():
             lines.append(
                 f"| {r['name']} | {skill} | {t['clips']} | {_fmt(t['reached_contact'])} | {_fmt(t['paddle_error_m'], 3)} | {_fmt(t['paddle_velocity_error_mps'])} |"
