@@ -122,3 +122,40 @@ def test_two_humanoids_serve_legally():
         if hits and len(bounces) >= 2 and bounces[0]["pos"][0] * own > 0 and bounces[1]["pos"][0] * own < 0:
             legal += 1
     assert legal >= 2, events[:20]
+
+
+def _bundle(tmp_path, kind: str, obs_size: int, name: str = "m.npz"):
+    from sim_backend.bundle import Segment, Spec, save_bundle
+    from sim_backend.skill_player import MIXER_CONTEXT
+
+    manifest = {
+        "name": name, "kind": kind, "skill": None, "control_hz": 30.0,
+        "obs_spec": (MIXER_CONTEXT if obs_size == MIXER_CONTEXT.size else Spec((Segment("x", obs_size),))).to_json(),
+        "action_spec": Spec((Segment("blend", 10),)).to_json(),
+        "activation": "relu", "output": "identity", "tracker_sha256": "0" * 64,
+    }  # fmt: skip
+    rng = np.random.default_rng(0)
+    return save_bundle(tmp_path / name, manifest, np.zeros(obs_size), np.ones(obs_size), 5.0,
+                       [rng.normal(size=(8, obs_size)), rng.normal(size=(10, 8))], [np.zeros(8), np.zeros(10)])  # fmt: skip
+
+
+def test_bad_mixer_bundles_are_refused_by_name(tmp_path):
+    from sim_backend.bundle import BundleError, load_bundle
+    from sim_backend.skill_player import load_mixer
+
+    wrong_kind = _bundle(tmp_path, "ball_control", 32, "kind.npz")
+    with pytest.raises(BundleError, match="'ball_control' bundle where a 'mixer' one belongs"):
+        load_mixer(None, wrong_kind)
+    wrong_obs = _bundle(tmp_path, "mixer", 20, "obs.npz")
+    with pytest.raises(BundleError, match="the mixer"):
+        load_mixer(None, wrong_obs)
+    # A mixer trained with another tracker is not used (None), and one given directly is still checked.
+    assert load_mixer(None, _bundle(tmp_path, "mixer", 32, "other.npz")) is None
+    assert load_mixer(None, tmp_path / "absent.npz") is None
+    group = BodyGroup([PlayerConfig()], [0])
+    with pytest.raises(BundleError, match="the mixer"):
+        SkillController(load_controller(None), StrokeLibrary.load(), BallPhysics(), 0, group.world.players[0], 0.0,
+                        mixer=load_bundle(wrong_obs))  # fmt: skip
+    with pytest.raises(ValueError, match="skills must be"):
+        SkillController(load_controller(None), StrokeLibrary.load(), BallPhysics(), 0, group.world.players[0], 0.0,
+                        skills="forehand")  # fmt: skip
