@@ -68,7 +68,9 @@ def _settings(args: argparse.Namespace) -> MatchSettings:
         first_server=args.first_server,
         serve_depth_m=getattr(args, "serve_depth", None),
         serve_y_m=getattr(args, "serve_y", None),
-        toss_height_m=getattr(args, "toss_height", None) or DEFAULT_TOSS_HEIGHT_M,
+        toss_height_m=DEFAULT_TOSS_HEIGHT_M
+        if getattr(args, "toss_height", None) is None
+        else args.toss_height,
     )
 
 
@@ -171,7 +173,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--serve-y", type=float, help="... and this far to the receiver's left (m); default random"
     )
     sim.add_argument(
-        "--toss-height", type=float, default=0.3, help="serve toss height above the hand (m, >= 0.16)"
+        "--toss-height",
+        type=float,
+        default=None,
+        help="serve toss height above the hand (m, >= 0.16; default 2.4 m/s up: 0.294 m, as in the add-on)",
     )
     sim.add_argument(
         "--controller",

@@ -304,3 +304,10 @@ def test_demo_writes_recording_usd_and_a_picture(tmp_path: Path) -> None:
     image = np.asarray(Image.open(out / "match.png").convert("RGB"), dtype=float)
     assert image.shape[0] > 100 and image.shape[1] > 100
     assert image.std() > 5.0, "blank preview"
+
+
+@pytest.mark.parametrize("height", ["0", "0.1"])
+def test_a_toss_below_the_rules_minimum_is_refused_not_replaced(tmp_path, capsys, height):
+    assert run_cli(["simulate", "--toss-height", height, "--out", tmp_path / "t.npz", "--quiet"]) != 0
+    assert "toss_height_m" in capsys.readouterr().err
+    assert not (tmp_path / "t.npz").exists()
