@@ -253,77 +253,69 @@ class RacketPlanner:
         `target_xy`; None when no first bounce tried gives a legal serve."""
         sign = side_sign(player)
         best = None
-        for depth in (0.15, 0.22, 0.3, 0.45, 0.6):
-            for k in (0.0, 0.15, 0.3, 0.45):
-                first = (
-                    sign * (TABLE.half_length_m - depth),
-                    at_hit.pos[1] + k * (target_xy[1] - at_hit.pos[1]),
-                )
-                # From the given normal, then from level, closed and open faces toward the net.
-                for start in (normal0, (-sign, 0.0, 0.0), (-sign, 0.0, -0.4), (-sign, 0.0, 0.4)):
-                    n, miss = self.face_for_swing(at_hit, racket_vel, first, start, over_net=False)
-                    if miss <= 0.1:
-                        break
-                if miss > 0.1:
-                    continue
-                imp = hit(at_hit.vel, at_hit.spin, n, racket_vel, self.physics.paddle_restitution,
-                          self.physics.paddle_friction)  # fmt: skip
-                pred = predict(BallState(at_hit.t_s, at_hit.pos, imp.vel_out, imp.spin_out), self.physics,
-                               duration_s=2.5, max_bounces=2, aero=self.aero)  # fmt: skip
-                b = pred.bounces
-                if len(b) < 2 or b[0].side != player or b[1].side == player:
-                    continue
-                if pred.net_clearance_m is None or pred.net_clearance_m < SERVE_MIN_NET_CLEARANCE_M:
-                    continue
-                land = b[1].state.pos
-                err = math.hypot(land[0] - target_xy[0], land[1] - target_xy[1])
-                if best is None or err < best[2]:
-                    best = (n, first, err)
+        for first in _first_bounces(
+            at_hit, player, target_xy, (0.15, 0.22, 0.3, 0.45, 0.6), (0.0, 0.15, 0.3, 0.45)
+        ):
+            # From the given normal, then from level, closed and open faces toward the net.
+            for start in (normal0, (-sign, 0.0, 0.0), (-sign, 0.0, -0.4), (-sign, 0.0, 0.4)):
+                n, miss = self.face_for_swing(at_hit, racket_vel, first[0:2], start, over_net=False)
+                if miss <= 0.1:
+                    break
+            if miss > 0.1:
+                continue
+            imp = hit(at_hit.vel, at_hit.spin, n, racket_vel, self.physics.paddle_restitution,
+                      self.physics.paddle_friction)  # fmt: skip
+            land = self._serve_landing(at_hit, imp, player, SERVE_MIN_NET_CLEARANCE_M)
+            if land is None:
+                continue
+            err = math.hypot(land[0][0] - target_xy[0], land[0][1] - target_xy[1])
+            if best is None or err < best[2]:
+                best = (n, first[0:2], err)
         return best
+
+    def _serve_landing(
+        self, at_hit: BallState, impact: Impact, player: int, min_clearance_m: float
+    ) -> tuple[Vec, float] | None:
+        """Where a served ball struck with `impact` bounces on the receiver's court, and its net
+        clearance; None unless it bounces on `player`'s court first and clears the net by `min_clearance_m`."""
+        pred = predict(BallState(at_hit.t_s, at_hit.pos, impact.vel_out, impact.spin_out), self.physics,
+                       duration_s=2.5, max_bounces=2, aero=self.aero)  # fmt: skip
+        b = pred.bounces
+        if len(b) < 2 or b[0].side != player or b[1].side == player:
+            return None
+        if pred.net_clearance_m is None or pred.net_clearance_m < min_clearance_m:
+            return None
+        return b[1].state.pos, pred.net_clearance_m
 
     def plan_serve(self, at_hit: BallState, player: int, target_xy: tuple[float, float]) -> ShotPlan | None:
         """A serve from `at_hit`: first bounce on the server's court, then land as near `target_xy` as it can."""
-        sign = side_sign(player)
         best: tuple[float, ShotPlan] | None = None
-        # The first bounce lies on the way from the strike to the target: a fraction of the way across.
-        firsts = [
-            (
-                sign * (TABLE.half_length_m - depth),
-                at_hit.pos[1] + k * (target_xy[1] - at_hit.pos[1]),
-                CONTACT_Z_M,
-            )
-            for depth in (0.3, 0.45, 0.6, 0.8)
-            for k in (0.15, 0.3, 0.45)
-        ]
-        for first in firsts:
+        for first in _first_bounces(at_hit, player, target_xy, (0.3, 0.45, 0.6, 0.8), (0.15, 0.3, 0.45)):
             for t1 in (0.07, 0.09, 0.11, 0.14, 0.18, 0.23):
                 plan = self._aim(at_hit, first, t1)
                 if plan is None:
                     continue
-                pred = predict(
-                    BallState(at_hit.t_s, at_hit.pos, plan.impact.vel_out, plan.impact.spin_out),
-                    self.physics,
-                    duration_s=2.5,
-                    max_bounces=2,
-                    aero=self.aero,
-                )
-                b = pred.bounces
-                if len(b) < 2 or b[0].side != player or b[1].side == player:
+                landed = self._serve_landing(at_hit, plan.impact, player, self.config.min_net_clearance_m)
+                if landed is None:
                     continue
-                if pred.net_clearance_m is None or pred.net_clearance_m < self.config.min_net_clearance_m:
-                    continue
-                land = b[1].state.pos
+                land, clearance = landed
                 miss = math.hypot(land[0] - target_xy[0], land[1] - target_xy[1])
                 if best is None or miss < best[0]:
                     best = (
                         miss,
-                        ShotPlan(
-                            at_hit.t_s,
-                            at_hit,
-                            plan.impact,
-                            target_xy,
-                            (land[0], land[1]),
-                            pred.net_clearance_m,
-                        ),
+                        ShotPlan(at_hit.t_s, at_hit, plan.impact, target_xy, (land[0], land[1]), clearance),
                     )
         return None if best is None else best[1]
+
+
+def _first_bounces(
+    at_hit: BallState, player: int, target_xy: tuple[float, float], depths: tuple, fractions: tuple
+) -> list[Vec]:
+    """Serve first-bounce points on `player`'s court: `depths` inside its end line, and a fraction of
+    the way across from the strike toward the target's side, at table contact height."""
+    sign = side_sign(player)
+    return [
+        (sign * (TABLE.half_length_m - d), at_hit.pos[1] + k * (target_xy[1] - at_hit.pos[1]), CONTACT_Z_M)
+        for d in depths
+        for k in fractions
+    ]

@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from sim_backend import quat
 from sim_backend.body_world import build_body_world
 from sim_backend.humanoid import PlayerConfig, joint_names, joint_ranges_rad
 
@@ -40,18 +41,6 @@ class ReachConfig:
 def _smooth(a: float) -> float:
     a = min(max(a, 0.0), 1.0)
     return a * a * (3.0 - 2.0 * a)
-
-
-def _quat_mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    out = np.empty(4)
-    mujoco.mju_mulQuat(out, a, b)
-    return out
-
-
-def _quat_inv(a: np.ndarray) -> np.ndarray:
-    out = np.empty(4)
-    mujoco.mju_negQuat(out, a)
-    return out
 
 
 def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -134,28 +123,26 @@ class Reach:
             want_rot = _align(want_rot[:, 2], np.asarray(normal_goal, float)) @ want_rot
         # The reference's remaining motion, carried from where the body is.
         q = ref_contact.copy()
-        delta = _quat_mul(actual_root[3:7], _quat_inv(ref_now[3:7]))
+        delta = quat.mul(tuple(actual_root[3:7]), quat.conj(tuple(ref_now[3:7])))
         q[0:3] = actual_root[0:3] + (ref_contact[0:3] - ref_now[0:3])
-        q[3:7] = _quat_mul(delta, ref_contact[3:7])
+        q[3:7] = quat.mul(delta, tuple(ref_contact[3:7]))
         base = q[7:].copy()
         if bias is not None:
             base[self.chain] += c.bias_gain * np.asarray(bias)[self.chain]
+        q_want = np.empty(4)
+        mujoco.mju_mat2Quat(q_want, want_rot.ravel())
         err_norm = 0.0
-        for _ in range(c.iterations + 1):
+        for i in range(c.iterations + 1):
             q[7:] = np.clip(base + self.offset, self.ranges[:, 0], self.ranges[:, 1])
             pos, rot = self._paddle(q)
             e_pos = np.asarray(paddle_goal, float) - pos
             err_norm = float(np.linalg.norm(e_pos))
-            if _ == c.iterations:
+            if i == c.iterations:
                 break
             # Orientation error: the rotation vector taking the present face to the wanted one.
-            e_rot = np.zeros(3)
-            quat_err = np.empty(4)
-            q_want, q_have = np.empty(4), np.empty(4)
-            mujoco.mju_mat2Quat(q_want, want_rot.ravel())
+            q_have, e_rot = np.empty(4), np.zeros(3)
             mujoco.mju_mat2Quat(q_have, rot.ravel())
-            mujoco.mju_mulQuat(quat_err, q_want, _quat_inv(q_have))
-            mujoco.mju_quat2Vel(e_rot, quat_err, 1.0)
+            mujoco.mju_quat2Vel(e_rot, np.array(quat.mul(tuple(q_want), quat.conj(tuple(q_have)))), 1.0)
             mujoco.mj_comPos(self.model, self.data)  # (the Jacobian needs cdof)
             mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self.p.paddle_site_id)
             w = c.orientation_weight_m

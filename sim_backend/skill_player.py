@@ -24,7 +24,7 @@ import numpy as np
 
 from sim_backend import racket
 from sim_backend.bundle import BundleError, Policy, Segment, Spec, load_bundle
-from sim_backend.dimensions import BALL, PADDLE, TABLE
+from sim_backend.dimensions import BALL, GRAVITY_MPS2, PADDLE, TABLE
 from sim_backend.flight import BallState, landing, predict, table_rebound
 from sim_backend.humanoid import mirror_action_map
 from sim_backend.planner import RacketPlanner
@@ -74,6 +74,19 @@ class ReachGoal:
     swing: np.ndarray  # the reference paddle's velocity at the contact
     face_sign: float  # +1: the forehand face meets the ball
 
+    @staticmethod
+    def of(ball: BallState, target, normal, stroke: Stroke, yaw: float) -> ReachGoal:
+        """The goal of `stroke` turned to `yaw`: its swing, and which of its faces `normal` is."""
+        rot = rot_z(yaw)
+        n = np.asarray(normal, float)
+        face = 1.0 if np.dot(rot @ stroke.contact_normal, n) > 0 else -1.0
+        return ReachGoal(ball, tuple(target), n, rot @ stroke.contact_vel, face)
+
+
+def far_half_centre(side: int) -> tuple[float, float]:
+    """The centre of the half opposite `side`'s (a return's or serve's target when none is given)."""
+    return ((1.0 if side == 0 else -1.0) * TABLE.half_length_m / 2, 0.0)
+
 
 @dataclass(frozen=True)
 class StrokeChoice:
@@ -84,6 +97,14 @@ class StrokeChoice:
     yaw: float
     shift: np.ndarray
     predicted_landing: tuple[float, float] | None
+
+    def ball_at_contact(self) -> BallState:
+        """The chosen ball state carried to the contact time (a residual may have moved the time)."""
+        dt = self.t_contact_s - self.ball.t_s
+        if abs(dt) <= 1e-6:
+            return self.ball
+        pos = np.asarray(self.ball.pos) + np.asarray(self.ball.vel) * dt
+        return BallState(self.t_contact_s, tuple(pos), self.ball.vel, self.ball.spin)
 
     def placement(self) -> Placement:
         """The stroke placed so that its contact frame meets the ball (its clip starts `contact_s`
@@ -275,7 +296,7 @@ class BallControl:
         rot = rot_z(facing_yaw)
         body = np.array([body_xy[0], body_xy[1], 0.0])
         if target_xy is None:
-            target_xy = ((1.0 if side == 0 else -1.0) * TABLE.half_length_m / 2, 0.0)
+            target_xy = far_half_centre(side)
         candidates = []
         for sk in ("backhand_push", "forehand_push", "backhand_drive", "forehand_drive"):
             for stroke in self.library.strokes[sk][::4]:
@@ -288,27 +309,24 @@ class BallControl:
                         candidates.append((move + 0.5 * abs(s.pos[2] - stroke.contact_pos[2]), sk, stroke, s))
         # The two nearest of each skill, nearest first: the swings differ more between skills than within.
         candidates.sort(key=lambda c: c[0])
-        per_skill: dict[str, int] = {}
-        tries = [
-            c
-            for c in candidates
-            if per_skill.setdefault(c[1], 0) < 2 and not per_skill.update({c[1]: per_skill[c[1]] + 1})
-        ]
+        tries, taken = [], {}
+        for c in candidates:
+            if taken.get(c[1], 0) < 2:
+                tries.append(c)
+                taken[c[1]] = taken.get(c[1], 0) + 1
         guess = None
         for _, sk, stroke, s in tries:
             if guess is None:
                 plan = self.planner.plan_serve(s, side, target_xy)
                 guess = plan.impact.normal if plan is not None else ((1.0 if side == 0 else -1.0), 0.0, -0.3)
-            swing = rot @ stroke.contact_vel
-            found = self.planner.serve_face_for_swing(s, tuple(swing), side, target_xy, guess)
+            found = self.planner.serve_face_for_swing(
+                s, tuple(rot @ stroke.contact_vel), side, target_xy, guess
+            )
             if found is None:
                 continue
-            n, first, _ = found
-            n = np.asarray(n)
             shift = Placement.at_contact(stroke, s.t_s, np.asarray(s.pos), facing_yaw).shift
             choice = StrokeChoice(sk, stroke, s.t_s, s, facing_yaw, shift, None)
-            face = 1.0 if np.dot(rot @ stroke.contact_normal, n) > 0 else -1.0
-            return choice, ReachGoal(s, first, n, swing, face)
+            return choice, ReachGoal.of(s, found[1], found[0], stroke, facing_yaw)
         return None
 
     def _impact(self, stroke: Stroke, at: BallState, yaw: float) -> racket.Impact:
@@ -587,14 +605,9 @@ class SkillController:
         shot (flight times 0.35-1.1 s) whose racket speed along the normal is nearest the stroke's
         reference swing. None when no shot reaches the target."""
         if target_xy is None:
-            target_xy = ((-1.0 if self.side == 1 else 1.0) * TABLE.half_length_m / 2, 0.0)
-        at = choice.ball
-        dt = choice.t_contact_s - at.t_s
-        if abs(dt) > 1e-6:
-            pos = np.asarray(at.pos) + np.asarray(at.vel) * dt
-            at = BallState(choice.t_contact_s, tuple(pos), at.vel, at.spin)
+            target_xy = far_half_centre(self.side)
+        at = choice.ball_at_contact()
         swing = rot_z(choice.yaw) @ choice.stroke.contact_vel
-        face = rot_z(choice.yaw) @ choice.stroke.contact_normal
         best = None
         for t_flight in np.linspace(0.35, 1.1, 10):
             plan = self.planner.plan_return(at, target_xy, (float(t_flight),) * 2, max_ball_speed_mps=30.0)
@@ -604,10 +617,7 @@ class SkillController:
             cost = abs(float(np.dot(plan.impact.racket_vel, n)) - float(np.dot(swing, n)))
             if best is None or cost < best[0]:
                 best = (cost, n)
-        if best is None:
-            return None
-        n = best[1]
-        return ReachGoal(at, tuple(target_xy), n, swing, 1.0 if np.dot(face, n) > 0 else -1.0)
+        return None if best is None else ReachGoal.of(at, target_xy, best[1], choice.stroke, choice.yaw)
 
     def _reach_target(self, tr: Track) -> tuple[np.ndarray, np.ndarray | None]:
         """The paddle centre and forehand-face normal the reach aims at: the face that sends the ball to
@@ -615,7 +625,7 @@ class SkillController:
         goal, the ball's centre and the reference's own face."""
         ch, g = tr.choice, tr.goal
         if g is None:
-            return np.asarray(ch.ball.pos) + np.asarray(ch.ball.vel) * (ch.t_contact_s - ch.ball.t_s), None
+            return np.asarray(ch.ball_at_contact().pos), None
         n, _ = self.planner.face_for_swing(g.ball, tuple(g.swing), g.target, tuple(g.normal))
         g.normal = np.asarray(n)
         d = BALL.radius_m + PADDLE.blade_half_thickness_m
@@ -667,11 +677,11 @@ class SkillController:
         )
         sign = -1.0 if self.side == 0 else 1.0
         behind_x = sign * (TABLE.half_length_m + 0.03)
-        fall = -math.sqrt(max(2.0 * 9.81 * (toss_height_m - strike_drop_m), 0.0))
+        fall = -math.sqrt(max(2.0 * GRAVITY_MPS2 * (toss_height_m - strike_drop_m), 0.0))
         # The stroke starts at the release, at most `max_late_s` into its clip (see `BallControl.choose`).
-        time_to_strike = math.sqrt(2.0 * toss_height_m / 9.81) - fall / 9.81
+        time_to_strike = math.sqrt(2.0 * toss_height_m / GRAVITY_MPS2) - fall / GRAVITY_MPS2
         late = self.control.config.max_late_s
-        target = (-sign * TABLE.half_length_m / 2, 0.0)
+        target = far_half_centre(self.side)
         candidates = []
         for sk in ("forehand_drive", "backhand_drive", "forehand_push", "backhand_push"):
             for stroke in self.library.strokes[sk][::4]:
@@ -694,12 +704,10 @@ class SkillController:
             ):
                 continue
             at = BallState(0.0, tuple(contact), (0.0, 0.0, fall), (0.0, 0.0, 0.0))
-            swing = rot @ stroke.contact_vel
-            found = self.planner.serve_face_for_swing(at, tuple(swing), self.side, target, (-sign, 0.0, -0.3))
+            swing = tuple(rot @ stroke.contact_vel)
+            found = self.planner.serve_face_for_swing(at, swing, self.side, target, (-sign, 0.0, -0.3))
             if found is not None:
-                n = np.asarray(found[0])
-                face = 1.0 if np.dot(rot @ stroke.contact_normal, n) > 0 else -1.0
-                self.serve_plan = (sk, stroke, ReachGoal(at, found[1], n, swing, face))
+                self.serve_plan = (sk, stroke, ReachGoal.of(at, found[1], found[0], stroke, self.facing_yaw))
                 return float(contact[0]), float(contact[1]), float(contact[2] - strike_drop_m)
         return None
 
@@ -716,7 +724,7 @@ class SkillController:
             sk, stroke, goal = self.serve_plan
             s = min(pred.states, key=lambda st: abs(st.pos[2] - goal.ball.pos[2]))
             shift = Placement.at_contact(stroke, s.t_s, np.asarray(s.pos), self.facing_yaw).shift
-            goal = ReachGoal(s, goal.target, goal.normal, goal.swing, goal.face_sign)
+            goal = replace(goal, ball=s)
             found = (StrokeChoice(sk, stroke, s.t_s, s, self.facing_yaw, shift, None), goal)
         self.serve_plan = None
         if found is None:

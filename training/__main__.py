@@ -239,7 +239,17 @@ def evaluate_skills(
         load_controller,
         load_mixer,
     )
-    from training.evaluation.report import blend_figure, evaluate_controller, write_report
+    from training.evaluation.metrics import TestDiscriminators
+    from training.evaluation.report import (
+        ROW_ANALYTIC,
+        ROW_ASE,
+        ROW_COMMANDED,
+        ROW_ET,
+        ROW_OURS,
+        blend_figure,
+        evaluate_controller,
+        write_report,
+    )
 
     if balls < 1 or hard_balls < 1:
         raise SystemExit("error: --balls and --hard-balls must be at least 1")
@@ -271,20 +281,21 @@ def evaluate_skills(
         ball = load_ball_control(tracker, *([ball_control] if ball_control else []))
         mix = load_mixer(tracker, *([mixer] if mixer else []))
         if mix is not None:
-            rows.append(("ours: skill + universal, mixer", policy, ball, mix, "commanded", "blend"))
+            rows.append((ROW_OURS, policy, ball, mix, "commanded", "blend"))
         rows += [
-            ("commanded skill only (no mixer)", policy, ball, None, "commanded", "blend"),
-            ("ET: explicit transitions", policy, ball, None, "commanded", "explicit"),
-            ("ASE-style: universal only", policy, ball, None, "universal", "blend"),
+            (ROW_COMMANDED, policy, ball, None, "commanded", "blend"),
+            (ROW_ET, policy, ball, None, "commanded", "explicit"),
+            (ROW_ASE, policy, ball, None, "universal", "blend"),
         ]
         if ball is not None:
-            rows.append(("commanded skill, analytic ball control", policy, None, None, "commanded", "blend"))
+            rows.append((ROW_ANALYTIC, policy, None, None, "commanded", "blend"))
     results = []
+    disc = TestDiscriminators(clips)  # (fitted on the clips alone: the same for every row)
     for name, policy, ball, mixer, skills, transition in rows:
         print(f"evaluating {name} on {balls} + {hard_balls} balls", file=sys.stderr, flush=True)
         results.append(
             evaluate_controller(
-                name, policy, library, clips, balls, hard_balls, seed, ball, mixer, skills, transition
+                name, policy, library, clips, balls, hard_balls, seed, ball, mixer, skills, transition, disc
             )
         )
     notes = [

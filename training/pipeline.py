@@ -54,6 +54,7 @@ def skill_level(
     sheets: bool = True,
 ) -> dict:
     from training.__main__ import ball_control, evaluate_skills, imitate, mixer
+    from training.evaluation.report import ROW_ANALYTIC, ROW_COMMANDED, ROW_OURS
 
     out.mkdir(parents=True, exist_ok=True)
     tracker_dir = out / "tracker"
@@ -105,9 +106,9 @@ def skill_level(
         presets = Path(__file__).resolve().parents[1] / "presets" / "controllers"
         copies = [(tracker, presets / "tracker.npz")]
         for wins, src, dst in (
-            (score("commanded skill only (no mixer)") > score("commanded skill, analytic ball control"), ball,
+            (score(ROW_COMMANDED) > score(ROW_ANALYTIC), ball,
              presets / "ball_control.npz"),
-            (score("ours: skill + universal, mixer") > score("commanded skill only (no mixer)"), mix,
+            (score(ROW_OURS) > score(ROW_COMMANDED), mix,
              presets / "mixer.npz"),
         ):  # fmt: skip
             if wins:

@@ -54,6 +54,11 @@ def plot_runs(run_dirs: list[Path], out: Path, metrics: list[str] | None = None)
     for ax in list(axes.flat)[len(names) :]:
         ax.axis("off")
     axes.flat[0].legend(fontsize=7)
+    return save_png(fig, out)
+
+
+def save_png(fig, out: Path) -> Path:
+    """Lay out `fig`, write it to `out` atomically, and close it."""
     fig.tight_layout()
     out.parent.mkdir(parents=True, exist_ok=True)
     with atomic_write(out, suffix=".png") as tmp:

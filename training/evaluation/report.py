@@ -26,6 +26,13 @@ from sim_backend.skills import SKILLS
 from training.evaluation.drill import run_drill
 from training.evaluation.metrics import TestDiscriminators, summarize
 
+# The default rows of the report (training/__main__.py builds them; the pipeline's install reads them).
+ROW_OURS = "ours: skill + universal, mixer"
+ROW_COMMANDED = "commanded skill only (no mixer)"
+ROW_ET = "ET: explicit transitions"
+ROW_ASE = "ASE-style: universal only"
+ROW_ANALYTIC = "commanded skill, analytic ball control"
+
 TARGETS = {"avg_hits": 11.0, "avg_landing_error_m": 0.26, "skill_accuracy": 0.76}
 PAPER = {
     "avg_hits": 10.93,
@@ -111,7 +118,7 @@ class _Logged:
         return a
 
 
-_PRECISION: dict[int, dict] = {}
+_PRECISION: dict[int, tuple[Policy, dict]] = {}
 
 
 def evaluate_controller(
@@ -126,10 +133,12 @@ def evaluate_controller(
     mixer: Policy | None = None,
     skills: str = "commanded",
     transition: str = "blend",
+    disc: TestDiscriminators | None = None,
 ) -> dict:
     """One row of the report: the drill on both distributions with this controller set-up (see
-    sim_backend.skill_player.SkillController for `skills`, `transition` and `mixer`)."""
-    disc = TestDiscriminators(clips)
+    sim_backend.skill_player.SkillController for `skills`, `transition` and `mixer`); `disc`: the test
+    discriminators of `clips`, fitted here when not given."""
+    disc = disc or TestDiscriminators(clips)
     logged = _Logged(mixer) if mixer is not None else None
 
     def make(group, physics):
@@ -158,21 +167,19 @@ def evaluate_controller(
             out[key]["mixer_actions"] = [a.round(4).tolist() for a in logged.actions]
             logged.actions = []
     out["test_discriminator_train_accuracy"] = disc.train_accuracy
-    if id(policy) not in _PRECISION:  # (the same tracker in every row: measured once)
-        _PRECISION[id(policy)] = contact_precision(policy, clips)
-    out["tracking_precision"] = _PRECISION[id(policy)]
+    # The same tracker in every row: measured once (the policy is kept, so its id is not reused).
+    cached = _PRECISION.get(id(policy))
+    if cached is None or cached[0] is not policy:
+        cached = _PRECISION[id(policy)] = (policy, contact_precision(policy, clips))
+    out["tracking_precision"] = cached[1]
     return out
 
 
 def blend_figure(actions: list[list[float]], path: Path, title: str = "") -> Path:
     """The paper's Figure 8: the mixer's mean blend weight phi (1 = universal) per joint group from 0.4 s
     before the planned contact to 0.2 s after, over the balls it decided."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     from sim_backend.skill_player import MIXER_GROUPS, blend_weights
+    from training.plots import plt, save_png  # (pyplot on the Agg backend)
 
     t = np.linspace(-0.4, 0.2, 61)
     phi = np.array(
@@ -196,12 +203,7 @@ def blend_figure(actions: list[list[float]], path: Path, title: str = "") -> Pat
             fontsize=7, color="grey")  # fmt: skip
     ax.legend(fontsize=8, ncol=3)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_write(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    return path
+    return save_png(fig, path)
 
 
 def _fmt(v, digits=2) -> str:
