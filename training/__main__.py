@@ -136,7 +136,7 @@ def imitate(
 
 
 def _bandit(
-    balls: int, tracker: Path, out: Path, seed: int, learner_cls, config_cls, export, bundle: str
+    balls: int, tracker: Path, out: Path, seed: int, learner_cls, config_cls, export, bundle: str, **extra
 ) -> dict:
     """Train (or, with balls=0, just export) a one-decision-per-ball learner on top of `tracker`."""
     from dataclasses import replace
@@ -144,7 +144,7 @@ def _bandit(
     from sim_backend.skill_player import load_controller
     from training.rl.checkpoint import saved_config
 
-    config = config_cls(seed=seed, balls_per_update=min(512, max(balls, 32)))
+    config = config_cls(seed=seed, balls_per_update=min(512, max(balls, 32)), **extra)
     saved = saved_config(out / "checkpoint.pt")
     if saved is not None:
         # A run resumes (or is exported) with the settings it was started with.
@@ -167,11 +167,22 @@ def ball_control(balls: int, tracker: Path, out: Path, seed: int) -> dict:
                    "ball_control.npz")  # fmt: skip
 
 
-def mixer(balls: int, tracker: Path, out: Path, seed: int) -> dict:
-    """Train (or, with balls=0, just export) the mixer on top of `tracker`; bundle in `out`."""
+def mixer(balls: int, tracker: Path, out: Path, seed: int, ball_control: Path | None = None) -> dict:
+    """Train (or, with balls=0, just export) the mixer on top of `tracker` and the ball-control residual
+    `ball_control` (None: the analytic ball control alone); bundle in `out`."""
+    from sim_backend.bundle import BundleError
+    from sim_backend.skill_player import load_ball_control
     from training.mixer import MixerConfig, MixerLearner, export_mixer
 
-    return _bandit(balls, tracker, out, seed, MixerLearner, MixerConfig, export_mixer, "mixer.npz")
+    residual = ""
+    if ball_control is not None:
+        if not ball_control.exists():
+            raise BundleError(f"{ball_control}: no ball-control bundle there")
+        if load_ball_control(tracker, ball_control) is None:
+            raise BundleError(f"{ball_control}: a ball control trained with another tracker than {tracker}")
+        residual = str(ball_control)
+    return _bandit(balls, tracker, out, seed, MixerLearner, MixerConfig, export_mixer, "mixer.npz",
+                   ball_control=residual)  # fmt: skip
 
 
 def rally_sheet(path: Path, tracker: str = "", points: int = 6, seeds: range = range(0, 12)) -> Path | None:
@@ -400,6 +411,11 @@ def main() -> None:
         "--balls", type=int, default=12_288, help="balls to train on (0: export the run's checkpoint)"
     )
     mx.add_argument("--tracker", default="presets/controllers/tracker.npz")
+    mx.add_argument(
+        "--ball-control",
+        default="presets/controllers/ball_control.npz",
+        help="the residual to learn over ('none': the analytic ball control alone)",
+    )
     mx.add_argument("--out", default="runs/mixer")
     mx.add_argument("--seed", type=int, default=0)
     ev = sub.add_parser(
@@ -437,7 +453,8 @@ def main() -> None:
     elif args.command == "ball-control":
         print(json.dumps(ball_control(args.balls, Path(args.tracker), Path(args.out), args.seed)))
     elif args.command == "mixer":
-        print(json.dumps(mixer(args.balls, Path(args.tracker), Path(args.out), args.seed)))
+        residual = None if args.ball_control == "none" else Path(args.ball_control)
+        print(json.dumps(mixer(args.balls, Path(args.tracker), Path(args.out), args.seed, residual)))
     elif args.command == "evaluate-skills":
         opt = {k: Path(v) if v else None for k, v in (("tracker", args.tracker), ("ball_control", args.ball_control),
                                                       ("mixer", args.mixer))}  # fmt: skip

@@ -25,9 +25,10 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from sim_backend.bundle import BundleError, load_bundle
 from sim_backend.motion_clip import load_clip
 from sim_backend.reference import DEFAULT_MOTIONS
-from sim_backend.skill_player import MIXER_ACTION, MIXER_CONTEXT, MIXER_GROUPS, SkillController
+from sim_backend.skill_player import BALL_CONTEXT, MIXER_ACTION, MIXER_CONTEXT, MIXER_GROUPS, SkillController
 from training.ball_control import BallControlConfig, BallControlLearner, export_bandit
 from training.evaluation.drill import StrokeRecord
 from training.evaluation.metrics import TestDiscriminators
@@ -39,6 +40,9 @@ class MixerConfig(BallControlConfig):
     style_weight: float = 0.2
     upright_weight: float = 0.0
     style_l2: float = 1.0
+    # The ball-control residual the mixer learns over ("": the analytic ball control alone). The
+    # runtime plays the mixer with the residual tied to the same tracker, so it should learn with it.
+    ball_control: str = ""
 
 
 def style_discriminators(l2: float, motions: Path = DEFAULT_MOTIONS) -> TestDiscriminators:
@@ -64,11 +68,21 @@ class MixerLearner(BallControlLearner):
     def __init__(self, tracker, config: MixerConfig, run_dir, **kw) -> None:
         super().__init__(tracker, config, run_dir, **kw)
         self.style = style_discriminators(config.style_l2)
+        self.ball_policy = None
+        if config.ball_control:
+            self.ball_policy = load_bundle(config.ball_control)
+            if self.ball_policy.kind != "ball_control":
+                raise BundleError(
+                    f"{config.ball_control}: a {self.ball_policy.kind!r} bundle, not a ball control"
+                )
+            self.ball_policy.check_observation(BALL_CONTEXT, who="the ball control")
 
     def make_controller(self, group, physics) -> SkillController:
-        return SkillController(
+        controller = SkillController(
             self.tracker, self.library, physics, 0, group.world.players[0], 0.0, mixer=_Placeholder()
         )
+        controller.ball_policy = self.ball_policy
+        return controller
 
     def attach(self, controller: SkillController, sampler) -> None:
         controller.mixer = sampler

@@ -83,7 +83,7 @@ def skill_level(
     log["ball_control"] = _stage(out, "ball_control", lambda: ball_control(balls, tracker, ball_dir, 0))
     ball = ball_dir / "ball_control.npz"
     mixer_dir = out / "mixer"
-    log["mixer"] = _stage(out, "mixer", lambda: mixer(mixer_balls, tracker, mixer_dir, 0))
+    log["mixer"] = _stage(out, "mixer", lambda: mixer(mixer_balls, tracker, mixer_dir, 0, ball))
     mix = mixer_dir / "mixer.npz"
     results = out / "results"
     log["evaluate"] = _stage(

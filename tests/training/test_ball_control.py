@@ -67,3 +67,30 @@ def test_the_mixer_reward_is_the_papers_weights_with_the_style_term_on_touched_s
     assert math.isclose(mixer_reward(missed, cfg, Style()), 0.8 * math.exp(-2.0))
     fell = StrokeRecord("forehand_drive", (1.0, 0.0), True, hit=True, window=window, fell=True)
     assert math.isclose(mixer_reward(fell, cfg, Style()), 0.8)
+
+
+def test_the_mixer_learns_over_the_residual_tied_to_its_tracker(tmp_path):
+    import pytest
+
+    from sim_backend.ball_world import BallPhysics
+    from sim_backend.bundle import BundleError
+    from sim_backend.humanoid import PlayerConfig
+    from sim_backend.humanoid_player import BodyGroup
+    from sim_backend.skill_player import DEFAULT_BALL_CONTROL, DEFAULT_CONTROLLER, load_controller
+    from training.__main__ import mixer
+    from training.mixer import MixerConfig, MixerLearner
+
+    with pytest.raises(BundleError, match="nope.npz: no ball-control bundle"):
+        mixer(0, DEFAULT_CONTROLLER, tmp_path / "run", 0, tmp_path / "nope.npz")
+    other = tmp_path / "other_tracker.npz"
+    other.write_bytes(b"another tracker")
+    with pytest.raises(BundleError, match="trained with another tracker"):
+        mixer(0, other, tmp_path / "run", 0, DEFAULT_BALL_CONTROL)
+    with pytest.raises(BundleError, match="not a ball control"):
+        MixerLearner(load_controller(None), MixerConfig(ball_control=str(DEFAULT_CONTROLLER)), tmp_path / "a")
+    learner = MixerLearner(
+        load_controller(None), MixerConfig(ball_control=str(DEFAULT_BALL_CONTROL)), tmp_path / "b", quiet=True
+    )
+    controller = learner.make_controller(BodyGroup([PlayerConfig()], [0]), BallPhysics())
+    assert controller.ball_policy is learner.ball_policy and controller.ball_policy.kind == "ball_control"
+    assert controller.mixer is not None  # (two tracks)
