@@ -78,6 +78,7 @@ class Reach:
         ]  # fmt: skip
         self.chain = np.array(chain)
         self.dofs = self.p.joint_qvel.start + self.chain
+        self.wrist = np.array([i for i, n in enumerate(names) if n.startswith(f"{hand}_wrist")])
         self.ranges = joint_ranges_rad(config)
         self.adr = slice(self.p.root_qpos.start, self.p.joint_qpos.stop)
         self.offset = np.zeros(len(names))
@@ -153,6 +154,19 @@ class Reach:
                 self.offset[self.chain] + dq, -c.max_offset_rad, c.max_offset_rad
             )
         return err_norm
+
+    def face_turn(self, qpos: np.ndarray, rot_error: np.ndarray, joints: np.ndarray, damping: float = 0.05,
+                  hold_weight: float = 1.0) -> np.ndarray:  # fmt: skip
+        """The angle changes of `joints` (hinge indices) that turn the paddle, from the body pose `qpos`
+        (38), by the world rotation vector `rot_error` while its centre stays put (damped least
+        squares; the centre's hold weighted `hold_weight` metres per radian)."""
+        self._paddle(qpos)
+        mujoco.mj_comPos(self.model, self.data)
+        mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self.p.paddle_site_id)
+        cols = self.p.joint_qvel.start + joints
+        jac = np.vstack([hold_weight * self._jacp[:, cols], self._jacr[:, cols]])
+        err = np.concatenate([np.zeros(3), rot_error])
+        return jac.T @ np.linalg.solve(jac @ jac.T + damping**2 * np.eye(6), err)
 
     def applied(self, hinges: np.ndarray, weight: float) -> np.ndarray:
         """The reference hinges (31) with `weight` of the offset, inside the joint limits."""

@@ -22,7 +22,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from sim_backend import racket
+from sim_backend import quat, racket
 from sim_backend.bundle import BundleError, Policy, Segment, Spec, load_bundle
 from sim_backend.dimensions import BALL, GRAVITY_MPS2, PADDLE, TABLE
 from sim_backend.flight import BallState, landing, predict, table_rebound
@@ -62,6 +62,17 @@ class BallControlConfig:
     footwork_min_m: float = 0.15  # side steps for strokes that start further than this to the side
     footwork_overlap_s: float = 0.2  # the step may run this far into the stroke clip's ready phase
     max_footwork_speed: float = 1.8  # footwork clips play at most this much faster than captured
+
+
+@dataclass(frozen=True)
+class FaceLoopConfig:
+    """The face, closed at the body's rate just before a contact (see `SkillController._steer_face`)."""
+
+    window_s: float = 0.1  # from this long before the planned contact
+    release_s: float = 0.05  # ... to this long after it
+    gain: float = 3.0  # wrist targets: the last tick's plus this many times the measured wrist turn
+    max_rad: float = 1.2  # per wrist joint
+    hold_weight: float = 1.0  # metres of the paddle centre's move per radian of face turn (in the solve)
 
 
 @dataclass
@@ -462,6 +473,7 @@ class SkillController:
         skills: str = "commanded",
         transition: str = "blend",
         mixer=None,
+        face_loop: FaceLoopConfig | None = FaceLoopConfig(),
     ) -> None:
         if skills not in ("commanded", "universal"):
             raise ValueError(f"skills must be 'commanded' or 'universal', got {skills!r}")
@@ -512,6 +524,12 @@ class SkillController:
         self.planner = self.control.planner
         self.last_ref_hinges: np.ndarray | None = None
         self.serve_plan: tuple[str, Stroke, ReachGoal] | None = None  # chosen with the toss
+        self.face_loop = face_loop if reach is not None else None
+        self.wrist = self.tracks[0].reach.wrist if self.face_loop else np.zeros(0, int)
+        self.wrist_ids = self.p.actuator_ids[self.wrist]
+        self.face_offset = np.zeros(len(self.wrist))  # the face loop's turn of the wrist targets (rad)
+        self.wrist_base = np.zeros(len(self.wrist))  # the wrist targets of the last tick
+        self.serving = False
 
     # The commanded skill's track is the controller's reference and choice.
     @property
@@ -576,6 +594,7 @@ class SkillController:
         choice = self._choose(states, now_s, body, target_xy, None if self.skills == "universal" else skill)
         if choice is None:
             return False
+        self.serving = False
         if self.ball_policy is not None:
             ctx = ball_context(choice, now_s, self.facing_yaw, body, target_xy)
             choice = apply_residual(choice, self.ball_policy.act(ctx[None])[0], self.facing_yaw)
@@ -729,6 +748,7 @@ class SkillController:
         self.serve_plan = None
         if found is None:
             return False
+        self.serving = True
         for tr in self.tracks:  # (both tracks serve alike)
             tr.reference.cancel_pending(now)
             tr.choice, tr.goal = found[0], replace(found[1])
@@ -768,7 +788,50 @@ class SkillController:
         return np.concatenate([obs[0], self.latent]), ref_q, ref_v
 
     def act(self, t_s: float, data: mujoco.MjData, paddle) -> bool:
-        """At each control tick, set this player's PD targets; True when it acted."""
+        """At each control tick, set this player's PD targets; True when it acted. Between ticks (at
+        every body step) the face loop may turn the wrist targets."""
+        acted = self._tick(t_s, data, paddle)
+        if self.face_loop is not None:
+            if acted:
+                self.wrist_base = data.ctrl[self.wrist_ids].copy()
+            self._steer_face(t_s, data, paddle)
+        return acted
+
+    def _steer_face(self, t_s: float, data: mujoco.MjData, paddle) -> None:
+        """In the last moments before a planned contact, turn the wrist toward the face that sends the
+        ball to the target with the racket velocity the body actually has (measured at every body
+        step; `RacketPlanner.face_for_swing`): the wrist targets become the last tick's plus `gain`
+        times the wrist turn (damped least squares, the paddle centre held) from the present face to
+        that one.
+
+        The tracked swing meets the ball 7-15 degrees off the aimed face, with a racket velocity
+        25-30 degrees off the reference's; had the face been the one re-solved for the actual racket
+        velocity, 2-5 times as many touched balls would have been returned (docs/training.md,
+        "Fourth session"). The 30 Hz tracker cannot correct that; this loop runs at 240 Hz."""
+        cfg, tr = self.face_loop, self.tracks[0]
+        ch, g = tr.choice, tr.goal
+        active = ch is not None and g is not None and not self.serving
+        if active:
+            dt = ch.t_contact_s - t_s
+            active = -cfg.release_s <= dt <= cfg.window_s
+        if not active:
+            if np.any(self.face_offset):
+                self.face_offset[:] = 0.0
+                data.ctrl[self.wrist_ids] = self.wrist_base
+            return
+        n, _ = self.planner.face_for_swing(g.ball, tuple(paddle.vel), g.target, tuple(g.normal), iterations=3)
+        want = g.face_sign * np.asarray(n)
+        have = np.asarray(quat.rotate(tuple(paddle.quat), (0.0, 0.0, 1.0)))
+        axis = np.cross(have, want)
+        s = float(np.linalg.norm(axis))
+        if s > 1e-9:
+            err = axis / s * math.atan2(s, float(np.dot(have, want)))
+            qpos = data.qpos[self.p.root_qpos.start : self.p.joint_qpos.stop]
+            turn = tr.reach.face_turn(qpos, err, self.wrist, hold_weight=cfg.hold_weight)
+            self.face_offset = np.clip(cfg.gain * turn, -cfg.max_rad, cfg.max_rad)
+        data.ctrl[self.wrist_ids] = self.wrist_base + self.face_offset
+
+    def _tick(self, t_s: float, data: mujoco.MjData, paddle) -> bool:
         if t_s + 1e-9 < self.next_control_s:
             return False
         self.next_control_s += self.control_dt_s

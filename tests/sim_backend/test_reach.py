@@ -112,3 +112,76 @@ def test_reach_weight_schedule():
     assert reach.weight(tc - 0.1, tc) == 1.0 and reach.weight(tc + 0.1, tc) == 1.0
     assert reach.weight(tc + 0.2, tc) == pytest.approx(0.5)
     assert reach.weight(tc + 0.3, tc) == pytest.approx(0.0, abs=1e-12)
+
+
+def _rotvec(r_from: np.ndarray, r_to: np.ndarray) -> np.ndarray:
+    """Hand computation: the world rotation vector taking frame `r_from` to `r_to` (Rodrigues)."""
+    r = r_to @ r_from.T
+    angle = math.acos(np.clip((np.trace(r) - 1) / 2, -1.0, 1.0))
+    axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]]) / (2 * math.sin(angle))
+    return angle * axis
+
+
+@pytest.mark.parametrize("handedness", ["right", "left"])
+def test_face_turn_turns_the_paddle_by_the_asked_rotation_with_the_wrist_alone(handedness):
+    config = PlayerConfig(handedness)
+    world = build_body_world([config])
+    model, data, site = world.model, mujoco.MjData(world.model), world.players[0].paddle_site_id
+    q = np.concatenate([[0.0, 0.0, 0.9], ready_root_quat(0.0), ready_pose(config)])
+    reach = Reach(config)
+    assert [joint_names(config)[i] for i in reach.wrist] == [f"{handedness}_wrist_{a}" for a in "xyz"]
+    pos0, rot0 = _paddle(model, data, site, q)
+    # A small turn (3 degrees) about an axis in the blade's plane.
+    want = 0.05 * rot0[:, 0] / np.linalg.norm(rot0[:, 0])
+    free = reach.face_turn(q, want, reach.wrist, damping=1e-4, hold_weight=0.0)
+    turned = q.copy()
+    turned[7 + reach.wrist] += free
+    pos1, rot1 = _paddle(model, data, site, turned)  # independent forward kinematics
+    np.testing.assert_allclose(_rotvec(rot0, rot1), want, atol=0.005)
+    # Holding the paddle centre: it moves less, and the face still turns the asked way.
+    held = q.copy()
+    held[7 + reach.wrist] += reach.face_turn(q, want, reach.wrist)
+    pos2, rot2 = _paddle(model, data, site, held)
+    assert np.linalg.norm(pos2 - pos0) < np.linalg.norm(pos1 - pos0)
+    assert np.dot(_rotvec(rot0, rot2), want) > 0.5 * np.dot(want, want)
+
+
+def test_the_face_loop_turns_only_the_wrist_toward_the_face_for_the_measured_swing_and_lets_go():
+    from sim_backend.humanoid_player import BodyGroup
+    from sim_backend.reference import StrokeLibrary
+    from sim_backend.skill_player import ReachGoal, SkillController, StrokeChoice, load_controller
+
+    lib = StrokeLibrary.load()
+    group = BodyGroup([PlayerConfig()], [0])
+    ctl = SkillController(load_controller(None), lib, BallPhysics(), 0, group.world.players[0], 0.0)
+    ctl.reset(0.0, group.data)
+    data, p = group.data, group.world.players[0]
+    ctl.act(0.0, data, group.paddle(0))  # a tick: the ready stance's PD targets
+    ctl.next_control_s = 10.0  # (the calls below fall between ticks)
+    paddle = group.paddle(0)
+    stroke = lib.strokes["forehand_push"][0]
+    ball = BallState(0.5, tuple(np.asarray(paddle.pos) + [0.0, 0.0, 0.05]), (3.0, 0.0, -1.0), (0.0, 0.0, 0.0))
+    tr = ctl.tracks[0]
+    tr.choice = StrokeChoice("forehand_push", stroke, 0.5, ball, 0.0, np.zeros(3), None)
+    tr.goal = ReachGoal.of(ball, (0.8, 0.0), (-0.6, 0.0, 0.8), stroke, 0.0)
+    before = data.ctrl.copy()
+    ctl.act(0.45, data, paddle)  # 0.05 s before the contact, between ticks
+    changed = np.nonzero(np.abs(data.ctrl - before) > 1e-9)[0]
+    assert set(changed) <= set(p.actuator_ids[ctl.wrist]) and len(changed) > 0
+    # The new wrist targets turn the face toward the one the planner gives for the measured velocity.
+    n, _ = ctl.planner.face_for_swing(
+        ball, tuple(paddle.vel), (0.8, 0.0), tuple(tr.goal.normal), iterations=3
+    )
+    want = tr.goal.face_sign * np.asarray(n)
+    model, mdata = ctl.tracks[0].reach.model, mujoco.MjData(ctl.tracks[0].reach.model)
+    q = data.qpos[p.root_qpos.start : p.joint_qpos.stop].copy()
+    _, rot0 = _paddle(model, mdata, 0, q)
+    q[7 + ctl.wrist] += (data.ctrl - before)[p.actuator_ids[ctl.wrist]] / ctl.face_loop.gain
+    _, rot1 = _paddle(model, mdata, 0, q)
+    assert np.dot(rot1[:, 2], want) > np.dot(rot0[:, 2], want)
+    # After the contact (past the release) the wrist targets are the tick's again; serves are left alone.
+    ctl.act(0.56, data, paddle)
+    np.testing.assert_array_equal(data.ctrl, before)
+    ctl.serving = True
+    ctl.act(0.45, data, paddle)
+    np.testing.assert_array_equal(data.ctrl, before)
