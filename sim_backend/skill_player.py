@@ -809,6 +809,8 @@ class SkillController:
         velocity, 2-5 times as many touched balls would have been returned (docs/training.md,
         "Fourth session"). The 30 Hz tracker cannot correct that; this loop runs at 240 Hz."""
         cfg, tr = self.face_loop, self.tracks[0]
+        if len(self.tracks) > 1 and self.phi[MIXER_GROUPS.index("wrist")] > 0.5:
+            tr = self.tracks[1]  # the mixer gives the wrist to the universal stroke
         ch, g = tr.choice, tr.goal
         active = ch is not None and g is not None and not self.serving
         if active:
@@ -912,9 +914,26 @@ def load_controller(path: str | Path | None) -> Policy:
     return policy
 
 
-def load_mixer(tracker_path: str | Path | None, path: str | Path = DEFAULT_MIXER) -> Policy | None:
-    """The mixer trained with this tracker, or None (the commanded skill alone)."""
-    return _load_tied(tracker_path, path, "mixer", MIXER_CONTEXT, "the mixer")
+def load_mixer(
+    tracker_path: str | Path | None,
+    path: str | Path = DEFAULT_MIXER,
+    ball_control_path: str | Path = DEFAULT_BALL_CONTROL,
+) -> Policy | None:
+    """The mixer trained with this tracker and with the residual the player gets (`load_ball_control`
+    of `ball_control_path`), or None (the commanded skill alone). A mixer from before the residual's
+    sha256 was recorded is taken with any residual."""
+    import hashlib
+
+    policy = _load_tied(tracker_path, path, "mixer", MIXER_CONTEXT, "the mixer")
+    if policy is None or "ball_control_sha256" not in policy.manifest:
+        return policy
+    residual = Path(ball_control_path)
+    have = (
+        hashlib.sha256(residual.read_bytes()).hexdigest()
+        if residual.exists() and load_ball_control(tracker_path, residual) is not None
+        else None
+    )
+    return policy if policy.manifest["ball_control_sha256"] == have else None
 
 
 def load_ball_control(

@@ -147,7 +147,13 @@ def _bandit(
     config = config_cls(seed=seed, balls_per_update=min(512, max(balls, 32)), **extra)
     saved = saved_config(out / "checkpoint.pt")
     if saved is not None:
-        # A run resumes (or is exported) with the settings it was started with.
+        # A run resumes (or is exported) with the settings it was started with, and only with those.
+        for k, v in extra.items():
+            started = saved.get(k, getattr(config_cls(), k))
+            if started != v:
+                raise SystemExit(
+                    f"error: {out} was started with {k}={started!r}, not {v!r}; use another --out"
+                )
         config = config_cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in saved.items()})
     learner = learner_cls(load_controller(tracker), config, out)
     history = []
@@ -246,6 +252,7 @@ def evaluate_skills(
     from sim_backend.reference import StrokeLibrary
     from sim_backend.skill_player import (
         DEFAULT_CONTROLLER,
+        DEFAULT_MIXER,
         load_ball_control,
         load_controller,
         load_mixer,
@@ -290,7 +297,9 @@ def evaluate_skills(
         tracker = tracker or DEFAULT_CONTROLLER
         policy = load_controller(tracker)
         ball = load_ball_control(tracker, *([ball_control] if ball_control else []))
-        mix = load_mixer(tracker, *([mixer] if mixer else []))
+        mix = load_mixer(
+            tracker, *([mixer] if mixer else [DEFAULT_MIXER]), *([ball_control] if ball_control else [])
+        )
         if mix is not None:
             rows.append((ROW_OURS, policy, ball, mix, "commanded", "blend"))
         rows += [
@@ -413,8 +422,9 @@ def main() -> None:
     mx.add_argument("--tracker", default="presets/controllers/tracker.npz")
     mx.add_argument(
         "--ball-control",
-        default="presets/controllers/ball_control.npz",
-        help="the residual to learn over ('none': the analytic ball control alone)",
+        default=None,
+        help="the residual to learn over ('none': the analytic ball control alone; default: the shipped "
+        "one where it was trained with --tracker, else none)",
     )
     mx.add_argument("--out", default="runs/mixer")
     mx.add_argument("--seed", type=int, default=0)
@@ -453,7 +463,13 @@ def main() -> None:
     elif args.command == "ball-control":
         print(json.dumps(ball_control(args.balls, Path(args.tracker), Path(args.out), args.seed)))
     elif args.command == "mixer":
-        residual = None if args.ball_control == "none" else Path(args.ball_control)
+        from sim_backend.skill_player import DEFAULT_BALL_CONTROL, load_ball_control
+
+        if args.ball_control is None:
+            tied = DEFAULT_BALL_CONTROL.exists() and load_ball_control(args.tracker, DEFAULT_BALL_CONTROL)
+            residual = DEFAULT_BALL_CONTROL if tied else None
+        else:
+            residual = None if args.ball_control == "none" else Path(args.ball_control)
         print(json.dumps(mixer(args.balls, Path(args.tracker), Path(args.out), args.seed, residual)))
     elif args.command == "evaluate-skills":
         opt = {k: Path(v) if v else None for k, v in (("tracker", args.tracker), ("ball_control", args.ball_control),

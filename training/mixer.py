@@ -20,6 +20,7 @@ hits more balls (docs/results/skills.md, the universal baseline) but not the com
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 from dataclasses import dataclass
@@ -99,5 +100,9 @@ class _Placeholder:
 
 
 def export_mixer(learner: MixerLearner, path, tracker_path, command: str, commit: str) -> Path:
-    """The mixer as a `mixer` bundle, tied to the tracker it was trained with (its sha256)."""
-    return export_bandit(learner, path, tracker_path, command, commit, "mixer", groups=list(MIXER_GROUPS))
+    """The mixer as a `mixer` bundle, tied to the tracker and the ball-control residual it was trained
+    with (their sha256; None: no residual)."""
+    residual = learner.config.ball_control
+    sha = hashlib.sha256(Path(residual).read_bytes()).hexdigest() if residual else None
+    return export_bandit(learner, path, tracker_path, command, commit, "mixer", groups=list(MIXER_GROUPS),
+                         ball_control_sha256=sha)  # fmt: skip

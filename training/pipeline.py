@@ -105,12 +105,12 @@ def skill_level(
 
         presets = Path(__file__).resolve().parents[1] / "presets" / "controllers"
         copies = [(tracker, presets / "tracker.npz")]
+        residual_wins = score(ROW_COMMANDED) > score(ROW_ANALYTIC)
         for wins, src, dst in (
-            (score(ROW_COMMANDED) > score(ROW_ANALYTIC), ball,
-             presets / "ball_control.npz"),
-            (score(ROW_OURS) > score(ROW_COMMANDED), mix,
-             presets / "mixer.npz"),
-        ):  # fmt: skip
+            (residual_wins, ball, presets / "ball_control.npz"),
+            # (the mixer learned over this residual: without it, it would not be played)
+            (residual_wins and score(ROW_OURS) > score(ROW_COMMANDED), mix, presets / "mixer.npz"),
+        ):
             if wins:
                 copies.append((src, dst))
             else:

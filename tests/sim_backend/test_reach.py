@@ -175,9 +175,10 @@ def test_the_face_loop_turns_only_the_wrist_toward_the_face_for_the_measured_swi
     want = tr.goal.face_sign * np.asarray(n)
     model, mdata = ctl.tracks[0].reach.model, mujoco.MjData(ctl.tracks[0].reach.model)
     q = data.qpos[p.root_qpos.start : p.joint_qpos.stop].copy()
-    _, rot0 = _paddle(model, mdata, 0, q)
+    site = ctl.tracks[0].reach.p.paddle_site_id
+    _, rot0 = _paddle(model, mdata, site, q)
     q[7 + ctl.wrist] += (data.ctrl - before)[p.actuator_ids[ctl.wrist]] / ctl.face_loop.gain
-    _, rot1 = _paddle(model, mdata, 0, q)
+    _, rot1 = _paddle(model, mdata, site, q)
     assert np.dot(rot1[:, 2], want) > np.dot(rot0[:, 2], want)
     # After the contact (past the release) the wrist targets are the tick's again; serves are left alone.
     ctl.act(0.56, data, paddle)

@@ -94,3 +94,26 @@ def test_the_mixer_learns_over_the_residual_tied_to_its_tracker(tmp_path):
     controller = learner.make_controller(BodyGroup([PlayerConfig()], [0]), BallPhysics())
     assert controller.ball_policy is learner.ball_policy and controller.ball_policy.kind == "ball_control"
     assert controller.mixer is not None  # (two tracks)
+
+
+def test_a_mixer_run_is_tied_to_its_residual_on_resume_and_at_load(tmp_path):
+    import hashlib
+
+    import pytest
+
+    from sim_backend.skill_player import DEFAULT_BALL_CONTROL, DEFAULT_CONTROLLER, load_mixer
+    from training.__main__ import mixer
+
+    out = tmp_path / "run"
+    result = mixer(32, DEFAULT_CONTROLLER, out, 0, DEFAULT_BALL_CONTROL)  # one update of 32 balls
+    bundle = result["bundle"]
+    from sim_backend.bundle import load_bundle
+
+    manifest = load_bundle(bundle).manifest
+    assert manifest["ball_control_sha256"] == hashlib.sha256(DEFAULT_BALL_CONTROL.read_bytes()).hexdigest()
+    # Resuming (or exporting) the run over another residual, or none, is refused by name.
+    with pytest.raises(SystemExit, match="started with ball_control="):
+        mixer(0, DEFAULT_CONTROLLER, out, 0, None)
+    # The runtime plays it only with the residual it learned over.
+    assert load_mixer(DEFAULT_CONTROLLER, bundle) is not None
+    assert load_mixer(DEFAULT_CONTROLLER, bundle, tmp_path / "no_residual.npz") is None
