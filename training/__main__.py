@@ -150,7 +150,8 @@ def _bandit(
         # A run resumes (or is exported) with the settings it was started with, and only with those.
         for k, v in extra.items():
             started = saved.get(k, getattr(config_cls(), k))
-            if started != v:
+            same_file = isinstance(v, str) and v and started and Path(started).resolve() == Path(v).resolve()
+            if started != v and not same_file:
                 raise SystemExit(
                     f"error: {out} was started with {k}={started!r}, not {v!r}; use another --out"
                 )
