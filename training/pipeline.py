@@ -12,7 +12,7 @@
 
 Each stage runs in its own directory under `--out` and resumes from its checkpoint; a finished
 stage leaves a `done.json` and is skipped on the next call, so an interrupted pipeline is re-run
-with the same command. At the defaults it takes about 2.5 h on two CPU cores.
+with the same command. At the defaults it takes about 3 h on two CPU cores (the face loop slows the drill stages).
 """
 
 from __future__ import annotations
