@@ -59,9 +59,11 @@ class TargetPicker:
         # Listed shots handed to a player whose stroke has not happened yet, by player.
         self.unplayed: dict[int, tuple[int, Shot]] = {}
         self.cooperative = settings.mode == "rally"
+        self.players = settings.players
         self.rng = rng
 
-    def next(self, player: int) -> Shot:
+    def next(self, player: int, ball: BallState | None = None) -> Shot:
+        """The shot `player` plays at `ball` (the ball as it comes, for choosing a skill by its side)."""
         for i, (place, shot) in enumerate(self.queue):
             if shot.player in (None, player):
                 target = shot.target_xy
@@ -74,6 +76,9 @@ class TargetPicker:
         if self.cooperative:
             x, y = self.rng.uniform(0.55, 1.05), self.rng.uniform(-0.35, 0.35)
             skill = str(self.rng.choice(["forehand_drive", "backhand_drive", "forehand_push"]))
+            spec = self.players[player]
+            if spec.kind == "humanoid" and ball is not None:
+                skill = cooperative_push(ball, player, spec.handedness)
         else:
             x = self.rng.uniform(0.45, TABLE.half_length_m - 0.2)
             y = self.rng.uniform(-(TABLE.half_width_m - 0.18), TABLE.half_width_m - 0.18)
@@ -88,6 +93,22 @@ class TargetPicker:
         """A new point: listed shots handed out but never struck (the ball did not come back) go back in line."""
         self.queue = sorted([*self.unplayed.values(), *self.queue], key=lambda item: item[0])
         self.unplayed.clear()
+
+
+def cooperative_push(ball: BallState, player: int, handedness: str) -> str:
+    """A humanoid's skill for keeping a rally going: the push on the side the ball comes to.
+
+    Pushes are the strokes the tracked humanoid returns best (drill, 300 balls per commanded skill:
+    forehand push 45 good returns, backhand push 20, backhand drive 7, forehand drive 5, smash 3;
+    docs/training.md, "Fourth session"). The side is where the ball's straight-line course crosses the
+    player's end line, seen from the player."""
+    end_x = side_sign(player) * TABLE.half_length_m
+    vx = ball.vel[0]
+    t = (end_x - ball.pos[0]) / vx if abs(vx) > 1e-6 else 0.0
+    y = ball.pos[1] + ball.vel[1] * max(t, 0.0)
+    right = -y if side_sign(player) < 0 else y  # the player at -x faces +x: its right is -y
+    forehand = right > 0.0 if handedness == "right" else right < 0.0
+    return "forehand_push" if forehand else "backhand_push"
 
 
 def _serve_target(rng: np.random.Generator, server: int, settings: MatchSettings) -> tuple[float, float]:
@@ -153,7 +174,7 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
         frames.qpos.append(joints)
 
     def plan_for(receiver: int, ball: BallState, bounced: bool) -> None:
-        shot = current_shot.get(receiver) or picker.next(receiver)
+        shot = current_shot.get(receiver) or picker.next(receiver, ball)
         current_shot[receiver] = shot
         style = SKILL_STYLES[shot.skill]
         players[receiver].plan_return(
