@@ -215,20 +215,27 @@ def rally_sheet(path: Path, tracker: str = "", points: int = 6, seeds: range = r
 
 def humanoid_sheet(path: Path, tracker: str, points: int = 12, seeds: range = range(4, 24)) -> Path | None:
     """Matches of a floating server against a humanoid on `tracker`, seed after seed until the humanoid
-    touches the ball at least twice: a contact sheet of its strokes (None if it never does)."""
+    returns the ball at least three times: a contact sheet of its strokes (None if it never does). The
+    humanoid's shots are listed, every skill in turn, so that the sheet shows them all rather than the
+    pushes a humanoid plays in a rally of its own choosing."""
     from sim_backend.match import simulate
-    from sim_backend.settings import MatchSettings, PlayerSpec
+    from sim_backend.settings import MatchSettings, PlayerSpec, Shot
+    from sim_backend.skills import SKILLS
     from training.evaluation.sheet import stroke_sheet
 
+    shots = tuple(Shot(skill, (-0.8, 0.0), 1) for _ in range(points) for skill in SKILLS)
     for seed in seeds:
         rec = simulate(
             MatchSettings(
-                mode="rally", points=points, seed=seed, first_server=0,
+                mode="rally", points=points, seed=seed, first_server=0, shots=shots,
                 players=(PlayerSpec("floating"), PlayerSpec("humanoid", controller=tracker)),
             )
         )  # fmt: skip
-        if sum(e["kind"] == "hit" and e["player"] == 1 for e in rec.events) >= 2:
-            return stroke_sheet(rec, path)
+        if (
+            sum(e["kind"] == "hit" and e["player"] == 1 and e.get("skill") is not None for e in rec.events)
+            >= 3
+        ):
+            return stroke_sheet(rec, path)  # (three returns; the humanoid's serves have no skill)
     return None
 
 
@@ -327,6 +334,8 @@ def evaluate_skills(
         "- *ASE-style*: no per-skill experts: whichever stroke of any skill suits the ball, whatever the",
         "  command (the universal policy with a task policy on top). It runs on the same tracker; no separate",
         "  latent policy was trained, so it shows the cost of ignoring the command, not ASE's mode collapse.",
+        "- Every row closes the face at 240 Hz in the last 0.1 s before a contact (the face loop,",
+        "  docs/decisions.md).",
     ]
     if any(r[3] is not None for r in rows):
         notes += [
