@@ -36,8 +36,11 @@ def test_the_skill_level_pipeline_runs_every_stage_and_skips_finished_ones(
     assert ball is not None and ball.manifest["provenance"]["balls"] >= 32
     report = json.loads((out / "results" / "skills.json").read_text())
     names = [r["name"] for r in report["results"]]
-    mixer = load_mixer(out / "tracker" / "imitation_universal.npz", out / "mixer" / "mixer.npz")
+    trained = (out / "tracker" / "imitation_universal.npz", out / "mixer" / "mixer.npz")
+    mixer = load_mixer(*trained, out / "ball_control" / "ball_control.npz")
     assert mixer is not None and mixer.manifest["provenance"]["balls"] >= 32
+    # The mixer learned over the pipeline's residual: with another (the shipped one), it is not played.
+    assert load_mixer(*trained) is None
     assert names == [
         "ours: skill + universal, mixer",
         "commanded skill only (no mixer)",
