@@ -170,13 +170,11 @@ def main() -> None:
     ]
     print("\n".join(lines[-6:]), flush=True)
     out = Path(args.out)
-    # Keep the section bench/bake.py writes (it needs Blender, so it is run on its own).
-    kept = (
-        re.search(r"<!-- bake benchmark: begin -->.*?<!-- bake benchmark: end -->", out.read_text(), re.S)
-        if out.exists()
-        else None
-    )
-    out.write_text("\n".join(lines) + "\n" + (f"\n{kept.group(0)}\n" if kept else ""))
+    # Keep the sections the other benchmarks write (bench/bake.py needs Blender, bench/skills.py the
+    # controllers; each is run on its own).
+    pattern = r"<!-- (\w+) benchmark: begin -->.*?<!-- \1 benchmark: end -->"
+    blocks = [m.group(0) for m in re.finditer(pattern, out.read_text(), re.S)] if out.exists() else []
+    out.write_text("\n".join(lines) + "\n" + "".join(f"\n{b}\n" for b in blocks))
     print(f"wrote {args.out}")
 
 
