@@ -20,10 +20,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tools"))
 from blender_session import install_extension  # noqa: E402
+from sections import write_section  # noqa: E402
 
 DURATION_S = 60.0
 FPS = 60
-BEGIN, END = "<!-- bake benchmark: begin -->", "<!-- bake benchmark: end -->"
 
 
 def cut(rec, duration_s: float):
@@ -79,28 +79,21 @@ def main() -> int:
         hits = sum(e["kind"] == "hit" for e in rec.events)
         rows.append(f"| {label} | {rec.n_frames} | {hits} | {n_keys} | {min(times):.2f} |")
         print(rows[-1], flush=True)
-    section = [
-        BEGIN,
-        "## Baking in Blender (60 s of play at 60 fps)",
-        "",
-        f"Made by `.venv-bpy311/bin/python bench/bake.py` with Blender {bpy.app.version_string} (bpy wheel, "
-        f"Python {platform.python_version()}) on {platform.processor() or platform.machine()}, "
-        f"{os.cpu_count()} cores (shared). Each bake: the Bake operator from an empty file, reading the "
-        "recording, building the built-in characters and writing every key; best of 3.",
-        "",
-        "| players | recording frames (120 Hz) | hits | keys written | bake s |",
-        "|---|---|---|---|---|",
-        *rows,
-        END,
-    ]
-    doc = ROOT / "docs" / "benchmarks.md"
-    text = doc.read_text() if doc.exists() else "# Benchmarks\n"
-    pattern = re.compile(re.escape(BEGIN) + ".*?" + re.escape(END), re.S)
-    block = "\n".join(section)
-    text = (
-        pattern.sub(lambda _: block, text) if pattern.search(text) else text.rstrip() + "\n\n" + block + "\n"
+    doc = write_section(
+        "bake",
+        [
+            "## Baking in Blender (60 s of play at 60 fps)",
+            "",
+            f"Made by `.venv-bpy311/bin/python bench/bake.py` with Blender {bpy.app.version_string} (bpy wheel, "
+            f"Python {platform.python_version()}) on {platform.processor() or platform.machine()}, "
+            f"{os.cpu_count()} cores (shared). Each bake: the Bake operator from an empty file, reading the "
+            "recording, building the built-in characters and writing every key; best of 3.",
+            "",
+            "| players | recording frames (120 Hz) | hits | keys written | bake s |",
+            "|---|---|---|---|---|",
+            *rows,
+        ],
     )
-    doc.write_text(text)
     print(f"wrote {doc}")
     return 0
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import re
 import subprocess
 import sys
 import time
@@ -25,6 +24,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from sections import kept_sections  # noqa: E402
 
 from sim_backend.ball_world import BallWorld  # noqa: E402
 from sim_backend.envs import DrillEnv  # noqa: E402
@@ -172,8 +173,7 @@ def main() -> None:
     out = Path(args.out)
     # Keep the sections the other benchmarks write (bench/bake.py needs Blender, bench/skills.py the
     # controllers; each is run on its own).
-    pattern = r"<!-- (\w+) benchmark: begin -->.*?<!-- \1 benchmark: end -->"
-    blocks = [m.group(0) for m in re.finditer(pattern, out.read_text(), re.S)] if out.exists() else []
+    blocks = kept_sections(out)
     out.write_text("\n".join(lines) + "\n" + "".join(f"\n{b}\n" for b in blocks))
     print(f"wrote {args.out}")
 

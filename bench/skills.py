@@ -14,13 +14,14 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import re
 import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from sections import write_section  # noqa: E402
 
 import training  # noqa: E402, F401  (torch's import order; see docs/decisions.md)
 from sim_backend.humanoid import PlayerConfig  # noqa: E402
@@ -33,8 +34,6 @@ from sim_backend.skill_player import (  # noqa: E402
     load_mixer,
 )
 from training.evaluation.drill import run_drill  # noqa: E402
-
-BEGIN, END = "<!-- skills benchmark: begin -->", "<!-- skills benchmark: end -->"
 
 
 def rate(balls: int, face_loop: bool, mixer: bool, seed: int = 0) -> float:
@@ -71,27 +70,20 @@ def main() -> int:
         base = base or r
         rows.append(f"| {label} | {args.balls} | {r:.1f} | {r / base:.2f} |")
         print(rows[-1], flush=True)
-    section = [
-        BEGIN,
-        "## Skill runtime (drill balls per second, one humanoid)",
-        "",
-        f"Made by `.venv/bin/python bench/skills.py` (Python {platform.python_version()}, "
-        f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, shared): the evaluation's "
-        "drill with the shipped tracker and residual, the same balls for every row.",
-        "",
-        "| controller | balls | balls/s | against the first row |",
-        "|---|---|---|---|",
-        *rows,
-        END,
-    ]
-    doc = ROOT / "docs" / "benchmarks.md"
-    text = doc.read_text() if doc.exists() else "# Benchmarks\n"
-    pattern = re.compile(re.escape(BEGIN) + ".*?" + re.escape(END), re.S)
-    block = "\n".join(section)
-    text = (
-        pattern.sub(lambda _: block, text) if pattern.search(text) else text.rstrip() + "\n\n" + block + "\n"
+    doc = write_section(
+        "skills",
+        [
+            "## Skill runtime (drill balls per second, one humanoid)",
+            "",
+            f"Made by `.venv/bin/python bench/skills.py` (Python {platform.python_version()}, "
+            f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, shared): the evaluation's "
+            "drill with the shipped tracker and residual, the same balls for every row.",
+            "",
+            "| controller | balls | balls/s | against the first row |",
+            "|---|---|---|---|",
+            *rows,
+        ],
     )
-    doc.write_text(text)
     print(f"wrote {doc}")
     return 0
 

@@ -100,6 +100,11 @@ class Reach:
         site = self.p.paddle_site_id
         return self.data.site_xpos[site].copy(), self.data.site_xmat[site].reshape(3, 3).copy()
 
+    def _jacobian(self) -> None:
+        """The paddle site's position and rotation Jacobians (`_jacp`, `_jacr`) at the pose `_paddle` set."""
+        mujoco.mj_comPos(self.model, self.data)  # (the Jacobian needs cdof)
+        mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self.p.paddle_site_id)
+
     def update(
         self,
         actual_root: np.ndarray,
@@ -144,8 +149,7 @@ class Reach:
             q_have, e_rot = np.empty(4), np.zeros(3)
             mujoco.mju_mat2Quat(q_have, rot.ravel())
             mujoco.mju_quat2Vel(e_rot, np.array(quat.mul(tuple(q_want), quat.conj(tuple(q_have)))), 1.0)
-            mujoco.mj_comPos(self.model, self.data)  # (the Jacobian needs cdof)
-            mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self.p.paddle_site_id)
+            self._jacobian()
             w = c.orientation_weight_m
             jac = np.vstack([self._jacp[:, self.dofs], w * self._jacr[:, self.dofs]])
             err = np.concatenate([e_pos, w * e_rot])
@@ -161,8 +165,7 @@ class Reach:
         (38), by the world rotation vector `rot_error` while its centre stays put (damped least
         squares; the centre's hold weighted `hold_weight` metres per radian)."""
         self._paddle(qpos)
-        mujoco.mj_comPos(self.model, self.data)
-        mujoco.mj_jacSite(self.model, self.data, self._jacp, self._jacr, self.p.paddle_site_id)
+        self._jacobian()
         cols = self.p.joint_qvel.start + joints
         jac = np.vstack([hold_weight * self._jacp[:, cols], self._jacr[:, cols]])
         err = np.concatenate([np.zeros(3), rot_error])
