@@ -285,6 +285,50 @@ class Reference:
         return out, (1 - w) * vp + w * v, phase
 
 
+def footwork_before(
+    footwork: dict[str, Stroke],
+    ref: Reference,
+    seg: Placement,
+    body_xy: np.ndarray,
+    now_s: float,
+    facing_yaw: float,
+    min_m: float = 0.15,
+    overlap_s: float = 0.2,
+    max_speed: float = 1.8,
+) -> Placement | None:
+    """A side step from `footwork` (shuffle, or crossover for moves over 0.6 m), sped up to end by the
+    start of `seg` (at most `max_speed` times faster than captured, running up to `overlap_s` into
+    `seg`'s ready phase), placed to start where the body stands, when `seg` starts more than `min_m`
+    to the side of `body_xy`; None when none fits or `ref` is already stepping. The runtime players
+    (sim_backend.skill_player) and the tracker's sequence training (training.envs.imitation) both
+    play it."""
+    rot = rot_z(facing_yaw)
+    start_root = seg.sample(seg.t0_s)[0][0:3]
+    d = rot.T @ np.array([start_root[0] - body_xy[0], start_root[1] - body_xy[1], 0.0])
+    if abs(d[1]) < min_m or ref.current.stroke.clip.skill in footwork:
+        return None
+    side = "left" if d[1] > 0 else "right"
+    time_left = seg.t0_s + overlap_s - now_s
+    for name in (f"crossover_{side}", f"shuffle_{side}") if abs(d[1]) > 0.6 else (f"shuffle_{side}",):
+        stroke = footwork.get(name)
+        if stroke is None or time_left <= 0:
+            continue
+        # Only the stepping part (first to last foot-contact change, a few frames either side).
+        changes = np.nonzero(np.any(np.diff(stroke.clip.foot_contact.astype(int), axis=0), axis=1))[0]
+        if len(changes) == 0:
+            continue
+        first = max(int(changes[0]) - 3, 0)
+        last = min(int(changes[-1]) + 4, stroke.clip.n_frames - 1)
+        speed = max(1.0, (last - first) / stroke.clip.fps / time_left)
+        if speed > max_speed:
+            continue
+        fast = time_scaled(stroke, speed)
+        shift = np.array([body_xy[0], body_xy[1], 0.0]) - rot @ fast.clip.qpos[first, 0:3]
+        shift[2] = 0.0
+        return Placement(fast, now_s - first / fast.clip.fps, facing_yaw, shift)
+    return None
+
+
 class ReferenceKinematics:
     """Forward kinematics of reference poses: body positions and the paddle site (one scratch MjData)."""
 

@@ -36,8 +36,8 @@ from sim_backend.reference import (
     Reference,
     Stroke,
     StrokeLibrary,
+    footwork_before,
     rot_z,
-    time_scaled,
     tracker_observation,
 )
 from sim_backend.skills import check_skill
@@ -651,36 +651,12 @@ class SkillController:
         return np.asarray(g.ball.pos) - d * g.normal, g.face_sign * g.normal
 
     def _footwork(self, ref: Reference, seg: Placement, body: np.ndarray, now_s: float) -> Placement | None:
-        """A side step (shuffle, or crossover for long moves) from the library, sped up to end by the
-        stroke's start, when the stroke starts far to the side of the body; None when none fits."""
+        """A side step before `seg` when it starts far to the side of the body (`footwork_before`)."""
         cfg = self.control.config
-        rot = rot_z(self.facing_yaw)
-        start_root = seg.sample(seg.t0_s)[0][0:3]
-        d = rot.T @ np.array([start_root[0] - body[0], start_root[1] - body[1], 0.0])
-        if abs(d[1]) < cfg.footwork_min_m or ref.current.stroke.clip.skill in self.library.footwork:
-            return None
-        side = "left" if d[1] > 0 else "right"
-        time_left = seg.t0_s + cfg.footwork_overlap_s - now_s
-        for name in (f"crossover_{side}", f"shuffle_{side}") if abs(d[1]) > 0.6 else (f"shuffle_{side}",):
-            clip_stroke = self.library.footwork.get(name)
-            if clip_stroke is None or time_left <= 0:
-                continue
-            # Only the stepping part (first to last foot-contact change, a few frames either side).
-            changes = np.nonzero(np.any(np.diff(clip_stroke.clip.foot_contact.astype(int), axis=0), axis=1))[
-                0
-            ]
-            if len(changes) == 0:
-                continue
-            first = max(int(changes[0]) - 3, 0)
-            last = min(int(changes[-1]) + 4, clip_stroke.clip.n_frames - 1)
-            speed = max(1.0, (last - first) / clip_stroke.clip.fps / time_left)
-            if speed > cfg.max_footwork_speed:
-                continue
-            fast = time_scaled(clip_stroke, speed)
-            shift = np.array([body[0], body[1], 0.0]) - rot @ fast.clip.qpos[first, 0:3]
-            shift[2] = 0.0
-            return Placement(fast, now_s - first / fast.clip.fps, self.facing_yaw, shift)
-        return None
+        return footwork_before(
+            self.library.footwork, ref, seg, body, now_s, self.facing_yaw,
+            cfg.footwork_min_m, cfg.footwork_overlap_s, cfg.max_footwork_speed,
+        )  # fmt: skip
 
     def serve_toss(
         self, toss_height_m: float, paddle_pos=None, strike_drop_m: float = 0.16, clear_m: float = 0.11

@@ -250,11 +250,13 @@ def evaluate_skills(
     ball_control: Path | None = None,
     mixer: Path | None = None,
     sheets: bool = True,
+    jobs: int = 1,
 ) -> dict:
     """Evaluate each `NAME=TRACKER[+BALL_CONTROL]`, or by default ours and the baselines on `tracker`,
     `ball_control` and `mixer` (default: the shipped ones; a residual or mixer tied to another tracker is
     left out), and write the report. With a residual, a row without it is added (the pipeline's install
-    decision). `sheets`: also the stroke and rally contact sheets."""
+    decision). `sheets`: also the stroke and rally contact sheets. `jobs`: rows evaluated at once, each
+    in its own process (the drill is single-threaded; every row's balls are the same whatever `jobs`)."""
     from sim_backend.bundle import BundleError
     from sim_backend.motion_clip import load_clip
     from sim_backend.reference import StrokeLibrary
@@ -317,15 +319,18 @@ def evaluate_skills(
         ]
         if ball is not None:
             rows.append((ROW_ANALYTIC, policy, None, None, "commanded", "blend"))
-    results = []
+    if jobs < 1:
+        raise SystemExit("error: --jobs must be at least 1")
     disc = TestDiscriminators(clips)  # (fitted on the clips alone: the same for every row)
-    for name, policy, ball, mixer, skills, transition in rows:
+
+    def row(i: int) -> dict:
+        name, policy, ball, mixer, skills, transition = rows[i]
         print(f"evaluating {name} on {balls} + {hard_balls} balls", file=sys.stderr, flush=True)
-        results.append(
-            evaluate_controller(
-                name, policy, library, clips, balls, hard_balls, seed, ball, mixer, skills, transition, disc
-            )
+        return evaluate_controller(
+            name, policy, library, clips, balls, hard_balls, seed, ball, mixer, skills, transition, disc
         )
+
+    results = _in_processes(row, len(rows), jobs)
     notes = [
         "- *commanded skill only*: the tracker follows the commanded skill's stroke (the analytic ball",
         "  control's choice of variation, timing, placement and aim, with the reach); one stroke blends into",
@@ -369,6 +374,29 @@ def evaluate_skills(
         "blend_figure": str(figure),
         "results": [{k: r[k] for k in ("name", "training_balls", "hard_balls")} for r in results],
     }
+
+
+def _in_processes(task, n: int, jobs: int) -> list:
+    """[task(0), ..., task(n - 1)], run in up to `jobs` forked processes (each inherits what `task`
+    closes over, so nothing but the index and the result is pickled); in this process when `jobs` is 1."""
+    if jobs <= 1 or n <= 1:
+        return [task(i) for i in range(n)]
+    import multiprocessing
+
+    global _TASK
+    _TASK = task
+    try:
+        with multiprocessing.get_context("fork").Pool(min(jobs, n)) as pool:
+            return pool.map(_run_task, range(n), chunksize=1)
+    finally:
+        _TASK = None
+
+
+_TASK = None
+
+
+def _run_task(i: int):
+    return _TASK(i)
 
 
 def _with_latent(learner):
@@ -456,6 +484,7 @@ def main() -> None:
     ev.add_argument("--balls", type=int, default=1000, help="balls from the training distribution")
     ev.add_argument("--hard-balls", type=int, default=1000, help="balls from the hard distribution")
     ev.add_argument("--seed", type=int, default=0)
+    ev.add_argument("--jobs", type=int, default=1, help="rows evaluated at once, one process each")
     ev.add_argument("--out", default="docs/results")
     ev.add_argument("--motions", default="presets/motions")
     s = sub.add_parser("smoke", help="PPO on the floating-reach task; shows that learning happens")
@@ -485,7 +514,7 @@ def main() -> None:
         opt = {k: Path(v) if v else None for k, v in (("tracker", args.tracker), ("ball_control", args.ball_control),
                                                       ("mixer", args.mixer))}  # fmt: skip
         result = evaluate_skills(args.controller, args.balls, args.hard_balls, args.seed, Path(args.out),
-                                 Path(args.motions), **opt, sheets=not args.no_sheets)  # fmt: skip
+                                 Path(args.motions), **opt, sheets=not args.no_sheets, jobs=args.jobs)  # fmt: skip
         print(json.dumps(result))
     elif args.command == "smoke":
         print(json.dumps(smoke(args.samples, Path(args.out), args.envs, args.seed)))

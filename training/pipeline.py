@@ -52,6 +52,7 @@ def skill_level(
     envs: int = 64,
     mixer_balls: int = 12_288,
     sheets: bool = True,
+    jobs: int = 2,
 ) -> dict:
     from training.__main__ import ball_control, evaluate_skills, imitate, mixer
     from training.evaluation.report import ROW_ANALYTIC, ROW_COMMANDED, ROW_OURS
@@ -89,7 +90,9 @@ def skill_level(
     log["evaluate"] = _stage(
         out,
         "evaluate",
-        lambda: evaluate_skills([], eval_balls, eval_balls, 0, results, motions, tracker, ball, mix, sheets),
+        lambda: evaluate_skills(
+            [], eval_balls, eval_balls, 0, results, motions, tracker, ball, mix, sheets, jobs
+        ),
     )
     if install:
         # The residual and the mixer ship only where the drill says they help (more good returns, then

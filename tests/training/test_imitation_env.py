@@ -92,3 +92,50 @@ def test_sequence_mode_chains_placed_clips_within_the_shift_and_yaw_limits():
     # Consecutive reference roots (30 Hz) never jump: chained clips are blended in. A 0.3 m shift over the
     # 0.25 s blend moves the root at most ~2.5 cm per step (smoothstep peak 1.5x), plus the clip's own motion.
     assert max_jump < 0.06
+
+
+def test_footwork_mode_steps_toward_strokes_that_start_to_the_side_as_the_runtime_does():
+    """With `footwork=True` a chained stroke that starts more than 0.15 m to the side of the body comes
+    after a side step toward it (the runtime's `footwork_before`): the step starts where the body
+    stands, plays at most 1.8x faster than captured and its stepping ends by the stroke's start + 0.2 s;
+    the stroke's contact is a ball's lead time (0.4-1.0 s) after the chain, or later where its clip
+    would otherwise start more than 0.25 s late."""
+    from pathlib import Path
+
+    from sim_backend.motion_clip import load_clip
+    from sim_backend.reference import rot_z
+    from training.envs.imitation import ImitationConfig
+
+    motions = Path(__file__).resolve().parents[2] / "presets" / "motions"
+    names = ["forehand_push_00", "backhand_push_00", "shuffle_left", "shuffle_right"]
+    clips = [load_clip(motions / f"{n}.npz") for n in names]
+    cfg = ImitationConfig(sequence=True, footwork=True, max_shift_m=0.6, max_yaw_rad=0.0, max_hold_s=0.1)
+    env = ImitationEnv(6, clips, cfg, seed=3)
+    steps_seen, strokes_seen = 0, 0
+    last = [r.current for r in env.refs]
+    for _ in range(240):
+        body = env.bodies.qpos[:, env.player.root_qpos][:, 0:2].copy()
+        t_before = env.time_s.copy() + env.control_dt_s
+        result = env.step(np.zeros((6, 31)))
+        for i, ref in enumerate(env.refs):
+            cur = ref.current
+            before, last[i] = last[i], cur
+            if cur is before or result.done[i] or cur.stroke.clip.contact_frame < 0:
+                continue
+            strokes_seen += 1
+            t = t_before[i]
+            lead = cur.t0_s + cur.stroke.contact_s - t
+            assert 0.4 - 1e-6 <= lead <= max(1.0, cur.stroke.contact_s - 0.25) + 1e-6
+            step = ref.previous  # (the clip before, unless a step was put between)
+            if step is None or step is before:
+                continue
+            steps_seen += 1
+            start = cur.sample(cur.t0_s)[0][0:2]
+            side = (rot_z(cur.yaw).T @ np.array([*(start - body[i]), 0.0]))[1]
+            assert abs(side) >= 0.15
+            assert step.stroke.clip.skill == ("shuffle_left" if side > 0 else "shuffle_right")
+            speed = step.stroke.clip.fps / clips[names.index(step.stroke.clip.skill)].fps
+            assert 1.0 - 1e-9 <= speed <= 1.8 + 1e-9
+            # The step starts at the body: its root at the chain time is where the body stood.
+            assert np.linalg.norm(step.sample(t)[0][0:2] - body[i]) < 0.03
+    assert strokes_seen >= 10 and steps_seen >= 2, (strokes_seen, steps_seen)

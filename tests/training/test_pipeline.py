@@ -67,3 +67,23 @@ def test_the_skill_level_command_is_on_the_command_line() -> None:
     )
     assert out.returncode == 0, out.stderr
     assert "--mixer-balls" in out.stdout and "--install" in out.stdout
+
+
+def test_evaluate_skills_in_two_processes_reports_what_one_does(tmp_path: Path, monkeypatch) -> None:
+    """Rows evaluated side by side (--jobs 2) see the same balls and give the same report, row order
+    kept; only the wall-clock times differ."""
+    from training.__main__ import evaluate_skills
+
+    monkeypatch.chdir(Path(__file__).resolve().parents[2])
+
+    def report(jobs: int) -> list:
+        evaluate_skills([], 4, 3, 0, tmp_path / str(jobs), Path("presets/motions"), sheets=False, jobs=jobs)
+        rows = json.loads((tmp_path / str(jobs) / "skills.json").read_text())["results"]
+        for r in rows:
+            for key in ("training_balls", "hard_balls"):
+                r[key].pop("wall_s")
+        return rows
+
+    one, two = report(1), report(2)
+    assert [r["name"] for r in two] == [r["name"] for r in one] and len(one) == 5
+    assert two == one

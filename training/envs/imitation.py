@@ -11,6 +11,9 @@ of the paper's Eq. 1-4 is added on top by the learner.
 With `sequence=True` the reference is what the runtime players play (sim_backend.reference): after
 each clip a random next one, rotated up to `max_yaw_rad` and shifted up to `max_shift_m` on the floor,
 started part-way into its ready phase and blended in, so the policy learns to step between strokes.
+With `footwork=True` as well, a stroke's contact comes a ball's lead time after the chain and the
+runtime's side step goes first where the stroke starts to the side of the body (the runtime moves
+the body up to 0.8 m between strokes this way; raise `max_shift_m` to match).
 """
 
 from __future__ import annotations
@@ -26,13 +29,14 @@ from sim_backend.bundle import Segment, Spec
 from sim_backend.envs import StepResult, VecEnv
 from sim_backend.envs.body_batch import BodyBatch
 from sim_backend.humanoid import BODY_NAMES, NUM_ACTUATED_DOF, joint_ranges_rad
-from sim_backend.motion_clip import MotionClip
+from sim_backend.motion_clip import FOOTWORK, MotionClip
 from sim_backend.reference import (
     TRACKER_OBS,
     Placement,
     Reference,
     ReferenceKinematics,
     Stroke,
+    footwork_before,
     tracker_observation,
 )
 from sim_backend.tracking import TrackingLaw
@@ -62,6 +66,11 @@ class ImitationConfig:
     max_yaw_rad: float = 0.35
     max_late_start_s: float = 0.25
     max_hold_s: float = 0.4
+    # Sequence mode as the runtime plays a rally: the next stroke's contact comes `lead_s` after the
+    # chain, and a side step (sim_backend.reference.footwork_before, sped up as needed) goes first
+    # when the stroke starts to the side of where the body stands.
+    footwork: bool = False
+    lead_s: tuple[float, float] = (0.4, 1.0)
 
 
 OBS_SPEC = TRACKER_OBS
@@ -95,6 +104,7 @@ class ImitationEnv(VecEnv):
         adr = slice(p.root_qpos.start, p.joint_qpos.stop)
         vadr = slice(p.root_qvel.start, p.joint_qvel.stop)
         self.strokes = [Stroke.from_clip(c, self.world.model, adr, vadr) for c in self.clips]
+        self.footwork = {st.clip.skill: st for st in self.strokes if st.clip.skill in FOOTWORK}
         self.clip_qvel = [st.qvel for st in self.strokes]
         self.kinematics = ReferenceKinematics(p.config)
         self.ee_index = [BODY_NAMES.index(n) for n in END_EFFECTORS]
@@ -161,8 +171,22 @@ class ImitationEnv(VecEnv):
             yaw = float(rng.uniform(-cfg.max_yaw_rad, cfg.max_yaw_rad))
             # Where this clip's contact point would be with no move, then moved by (r, a) on the floor.
             here = cur.world_point(stroke.contact_pos) + np.array([r * np.cos(a), r * np.sin(a), 0.0])
-            late = rng.uniform(0.0, cfg.max_late_start_s)
-            ref.play(Placement.at_contact(stroke, t - late + stroke.contact_s, here, cur.yaw + yaw), now_s=t)
+            if cfg.footwork and stroke.clip.contact_frame >= 0:
+                # The contact a ball's lead time away, the clip started late when that is too soon.
+                t_contact = max(t + rng.uniform(*cfg.lead_s), t - cfg.max_late_start_s + stroke.contact_s)
+                seg = Placement.at_contact(stroke, t_contact, here, cur.yaw + yaw)
+                body = self.bodies.qpos[i, self.player.root_qpos][0:2]
+                step = footwork_before(self.footwork, ref, seg, body, t, seg.yaw)
+                if step is not None:
+                    ref.play(step, now_s=t)
+                    ref.play(seg)
+                else:
+                    ref.play(seg, now_s=t)
+            else:
+                late = rng.uniform(0.0, cfg.max_late_start_s)
+                ref.play(
+                    Placement.at_contact(stroke, t - late + stroke.contact_s, here, cur.yaw + yaw), now_s=t
+                )
             self.clip_index[i] = c
             self.next_at[i] = np.inf
 
