@@ -12,8 +12,8 @@ With `sequence=True` the reference is what the runtime players play (sim_backend
 each clip a random next one, rotated up to `max_yaw_rad` and shifted up to `max_shift_m` on the floor,
 started part-way into its ready phase and blended in, so the policy learns to step between strokes.
 With `footwork=True` as well, a stroke's contact comes a ball's lead time after the chain and the
-runtime's side step goes first where the stroke starts to the side of the body (the runtime moves
-the body up to 0.8 m between strokes this way; raise `max_shift_m` to match).
+runtime's side step goes first where the stroke starts to the side of the body (one runtime stroke
+may move the body up to 0.6 m, `BallControlConfig.max_shift_m`; raise `max_shift_m` to match).
 """
 
 from __future__ import annotations
