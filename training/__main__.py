@@ -276,6 +276,7 @@ def evaluate_skills(
         ROW_OURS,
         blend_figure,
         evaluate_controller,
+        tracking_precision,
         write_report,
     )
 
@@ -322,6 +323,9 @@ def evaluate_skills(
     if jobs < 1:
         raise SystemExit("error: --jobs must be at least 1")
     disc = TestDiscriminators(clips)  # (fitted on the clips alone: the same for every row)
+    if jobs > 1:
+        for r in rows:  # measured here once, not in every forked row
+            tracking_precision(r[1], clips)
 
     def row(i: int) -> dict:
         name, policy, ball, mixer, skills, transition = rows[i]

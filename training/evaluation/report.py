@@ -121,6 +121,15 @@ class _Logged:
 _PRECISION: dict[int, tuple[Policy, dict]] = {}
 
 
+def tracking_precision(policy: Policy, clips: list[MotionClip]) -> dict[str, dict[str, float]]:
+    """`contact_precision`, measured once per tracker (every row has the same one; the policy is kept,
+    so its id is not reused). Warmed before rows are forked, the children inherit it."""
+    cached = _PRECISION.get(id(policy))
+    if cached is None or cached[0] is not policy:
+        cached = _PRECISION[id(policy)] = (policy, contact_precision(policy, clips))
+    return cached[1]
+
+
 def evaluate_controller(
     name: str,
     policy: Policy,
@@ -167,11 +176,7 @@ def evaluate_controller(
             out[key]["mixer_actions"] = [a.round(4).tolist() for a in logged.actions]
             logged.actions = []
     out["test_discriminator_train_accuracy"] = disc.train_accuracy
-    # The same tracker in every row: measured once (the policy is kept, so its id is not reused).
-    cached = _PRECISION.get(id(policy))
-    if cached is None or cached[0] is not policy:
-        cached = _PRECISION[id(policy)] = (policy, contact_precision(policy, clips))
-    out["tracking_precision"] = cached[1]
+    out["tracking_precision"] = tracking_precision(policy, clips)
     return out
 
 
