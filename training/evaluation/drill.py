@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from sim_backend import quat
 from sim_backend.ball_world import SURFACE_FLOOR, SURFACE_TABLE, BallPhysics, BallWorld
 from sim_backend.dimensions import TABLE
 from sim_backend.flight import BallState
@@ -50,6 +51,13 @@ class StrokeRecord:
     # The closest the paddle centre came to the ball centre before the contact (the paddle reward's input).
     closest_m: float = math.inf
     fell: bool = False
+    # At the paddle contact, from the ball world's contact: the ball (velocity and spin before it), the
+    # contact normal (world, toward the ball), the racket velocity, and the ball centre in the paddle
+    # frame (origin the blade centre, z out of the forehand face; see `ball_on_blade`).
+    contact_ball: BallState | None = None
+    contact_normal: np.ndarray | None = None
+    contact_racket_vel: np.ndarray | None = None
+    contact_blade: np.ndarray | None = None
 
     @property
     def landing_error_m(self) -> float:
@@ -122,6 +130,19 @@ def run_drill(
     return result
 
 
+def ball_on_blade(ball_pos, paddle, dt_s: float) -> np.ndarray:
+    """The ball centre in the paddle frame (origin the blade centre, z the forehand normal, x toward the
+    tip) `dt_s` after the paddle had the pose and velocity `paddle` (a PaddleCommand): the ball world
+    moves the paddle at that velocity through its substeps."""
+    vel, w = np.asarray(paddle.vel, float), np.asarray(paddle.angvel, float)
+    pos = np.asarray(paddle.pos, float) + vel * dt_s
+    q = tuple(paddle.quat)
+    turn = float(np.linalg.norm(w)) * dt_s
+    if turn > 1e-12:
+        q = quat.mul(quat.from_axis_angle(tuple(w / np.linalg.norm(w)), turn), q)
+    return np.asarray(quat.rotate(quat.conj(q), tuple(np.asarray(ball_pos, float) - pos)))
+
+
 def _step(world: BallWorld, group: BodyGroup, controller, t: float, substeps: int):
     c = group.paddle(0)
     world.set_paddle_one(0, 0, c.pos, c.quat, c.vel, c.angvel)
@@ -161,6 +182,7 @@ def _play_ball(world, group, controller, rec: StrokeRecord, t: float, substeps: 
     next_sample = t
     contact_t = None
     while True:
+        sent, t_sent = group.paddle(0), t  # what this step's ball world moves the paddle from
         t, contacts = _step(world, group, controller, t, substeps)
         next_sample = _sample(history, t, next_sample, group, p)
         if not rec.hit:
@@ -182,6 +204,12 @@ def _play_ball(world, group, controller, rec: StrokeRecord, t: float, substeps: 
                 rec.contact_root = group.data.qpos[p.root_qpos].copy()
                 c = group.paddle(0)
                 rec.contact_paddle = (np.array(c.pos), np.array(c.quat), np.array(c.vel))
+                rec.contact_ball = BallState(
+                    contact_t, tuple(contacts.pos[i]), tuple(contacts.vel_in[i]), tuple(contacts.spin_in[i])
+                )
+                rec.contact_normal = contacts.normal[i].copy()
+                rec.contact_racket_vel = np.array(sent.vel, float)
+                rec.contact_blade = ball_on_blade(contacts.pos[i], sent, contact_t - t_sent)
             elif surface == SURFACE_TABLE and not rec.hit:
                 own_bounces += 1
                 if pos[0] > 0 or own_bounces > 1:

@@ -15,6 +15,10 @@
   motion descriptors of strokes of one commanded skill, averaged over skills.
 - Avg hits: good returns per drill episode; landing error: distance from the target of the good
   returns' landing points.
+- Contact quality (`contact_quality`, not one of the paper's metrics): where on the blade the touched
+  balls met the paddle, and how far the face was from the one that would have sent each ball to its
+  target at the racket velocity the body had (the impact model and flight predictor of
+  sim_backend.racket and sim_backend.flight), with the returns a re-solved face would have made.
 """
 
 from __future__ import annotations
@@ -24,7 +28,12 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from sim_backend.ball_world import BallPhysics
+from sim_backend.dimensions import PADDLE
+from sim_backend.flight import BallState, landing, on_table
 from sim_backend.motion_clip import MotionClip, paddle_normal
+from sim_backend.planner import RacketPlanner
+from sim_backend.racket import hit as racket_hit
 from sim_backend.skills import SKILLS
 from training.evaluation.drill import DrillResult, StrokeRecord
 from training.motions.classifier import NearestCentroid, contact_features
@@ -127,4 +136,84 @@ def summarize(result: DrillResult, clips: Sequence[MotionClip], discriminators: 
         "discriminator_score": disc,
         "diversity_score": float(np.mean(per_skill)) if per_skill else math.nan,
         "outcomes": outcomes,
+        "contact_quality": contact_quality(strokes),
+    }
+
+
+# Where on the blade: the ball centre within this of the blade centre ("centred"), or outside the
+# blade's disc (the ball meets the rim: "edge").
+CENTRED_M = 0.04
+
+
+def lands_on_far_half(
+    ball: BallState, normal, racket_vel, physics: BallPhysics, planner: RacketPlanner
+) -> bool:
+    """Whether a ball struck by a racket with `normal` (toward the ball) moving at `racket_vel` clears
+    the net and first comes down on the far half (x > 0: the drill's player is on side 0)."""
+    imp = racket_hit(ball.vel, ball.spin, tuple(normal), tuple(racket_vel), physics.paddle_restitution,
+                     physics.paddle_friction)  # fmt: skip
+    land, clearance = landing(BallState(ball.t_s, ball.pos, imp.vel_out, imp.spin_out), aero=planner.aero)
+    return land is not None and clearance > 0.0 and land.pos[0] > 0.0 and on_table(land.pos[0], land.pos[1])
+
+
+def resolved_face(planner: RacketPlanner, ball: BallState, racket_vel, target_xy, normal,
+                  tolerance_m: float = 0.05, tilt_rad: float = 0.25) -> np.ndarray | None:  # fmt: skip
+    """The racket normal nearest `normal` with which a racket moving at `racket_vel` sends `ball` to
+    land within `tolerance_m` of `target_xy` (None if none is found): `RacketPlanner.face_for_swing` from
+    `normal`, and where that does not converge (a start that does not clear the net stops it), from
+    starts tilted `tilt_rad` around it in azimuth and elevation."""
+    n0 = np.asarray(normal, float) / np.linalg.norm(normal)
+    az0, el0 = math.atan2(n0[1], n0[0]), math.asin(float(np.clip(n0[2], -1.0, 1.0)))
+    starts = [(0.0, 0.0)] + [(da, de) for da in (-1, 0, 1) for de in (-1, 0, 1) if da or de]
+    best = None
+    for da, de in starts:
+        az, el = az0 + da * tilt_rad, el0 + de * tilt_rad
+        start = (math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el))
+        want, miss = planner.face_for_swing(ball, tuple(racket_vel), target_xy, start)
+        if miss <= tolerance_m:
+            want = np.asarray(want, float)
+            if best is None or np.dot(want, n0) > np.dot(best, n0):
+                best = want
+            if da == 0 and de == 0:
+                break
+    return best
+
+
+def contact_quality(strokes: Sequence[StrokeRecord], physics: BallPhysics = BallPhysics()) -> dict:
+    """Where the touched balls met the blade and how the face was (see the module docstring).
+
+    Contacts fall in three bands of the ball centre's distance from the blade centre in the blade's
+    plane: centred (< `CENTRED_M`), off-centre (up to the blade radius) and edge (beyond it); each
+    band's count and good returns. For face contacts (centred and off-centre) the face error is the
+    angle between the contact normal and the face re-solved for the ball and the racket velocity at
+    the contact (`RacketPlanner.face_for_swing`); `good_if_face_resolved` counts the face contacts that
+    face would have returned (the same impact model replayed)."""
+    planner = RacketPlanner(physics)
+    touched = [s for s in strokes if s.hit and s.contact_blade is not None]
+    bands = {"centred": [0, 0], "off_centre": [0, 0], "edge": [0, 0]}
+    face_err, replay_good, unsolved = [], 0, 0
+    for s in touched:
+        r = math.hypot(s.contact_blade[0], s.contact_blade[1])
+        band = "centred" if r < CENTRED_M else ("off_centre" if r <= PADDLE.blade_radius_m else "edge")
+        bands[band][0] += 1
+        bands[band][1] += int(s.good)
+        if band == "edge":
+            continue
+        n = np.asarray(s.contact_normal, float)
+        want = resolved_face(planner, s.contact_ball, s.contact_racket_vel, s.target_xy, n)
+        if want is None:
+            unsolved += 1
+            continue
+        face_err.append(math.degrees(math.acos(float(np.clip(np.dot(n, want), -1.0, 1.0)))))
+        replay_good += lands_on_far_half(s.contact_ball, want, s.contact_racket_vel, physics, planner)
+    radial = [math.hypot(s.contact_blade[0], s.contact_blade[1]) for s in touched]
+    return {
+        "contacts": len(touched),
+        "blade_offset_median_m": float(np.median(radial)) if radial else math.nan,
+        **{f"{k}_contacts": v[0] for k, v in bands.items()},
+        **{f"{k}_good": v[1] for k, v in bands.items()},
+        "face_error_median_deg": float(np.median(face_err)) if face_err else math.nan,
+        "face_error_p90_deg": float(np.percentile(face_err, 90)) if face_err else math.nan,
+        "good_if_face_resolved": int(replay_good),
+        "face_unsolved": unsolved,
     }

@@ -17,6 +17,7 @@ import numpy as np
 
 from sim_backend.atomic import atomic_write
 from sim_backend.bundle import Policy
+from sim_backend.dimensions import PADDLE
 from sim_backend.humanoid import PlayerConfig
 from sim_backend.launcher import HARD_LAUNCH, LaunchSpec
 from sim_backend.motion_clip import MotionClip
@@ -24,7 +25,7 @@ from sim_backend.reference import Placement, Reference, StrokeLibrary
 from sim_backend.skill_player import SkillController
 from sim_backend.skills import SKILLS
 from training.evaluation.drill import run_drill
-from training.evaluation.metrics import TestDiscriminators, summarize
+from training.evaluation.metrics import CENTRED_M, TestDiscriminators, summarize
 
 # The default rows of the report (training/__main__.py builds them; the pipeline's install reads them).
 ROW_OURS = "ours: skill + universal, mixer"
@@ -270,6 +271,30 @@ def write_report(results: list[dict], out_dir: Path, notes: str = "") -> tuple[P
                 f"- {r['name']}, {key.replace('_', ' ')}: "
                 + ", ".join(f"{k} {v}" for k, v in sorted(o.items()))
             )
+    lines += ["", "## Where the touched balls met the blade", ""]
+    lines += [
+        "The ball centre in the blade's plane at each paddle contact: centred (within "
+        f"{CENTRED_M * 100:g} cm of the blade centre), off-centre, or at the edge (beyond the blade's "
+        f"{PADDLE.blade_radius_m * 100:g} cm radius: the ball meets the rim); each band's good returns in "
+        "brackets. Face error: for contacts on the face, the angle between the face and the nearest one "
+        "that sends that ball within 5 cm of its target at the racket velocity the body had (impact model "
+        "and flight predictor; median and 90th percentile, over the contacts where such a face was found "
+        "within about 0.5 rad); the last column counts those contacts, every one a return had the face "
+        "been that one. Training balls.",
+        "",
+        "| controller | contacts | blade offset median cm | centred | off-centre | edge | face error deg | good returns | face contacts a re-solved face returns |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in results:
+        q = r["training_balls"].get("contact_quality")
+        if not q:
+            continue
+        lines.append(
+            f"| {r['name']} | {q['contacts']} | {_fmt(q['blade_offset_median_m'] * 100, 1)} | "
+            f"{q['centred_contacts']} ({q['centred_good']}) | {q['off_centre_contacts']} ({q['off_centre_good']}) | "
+            f"{q['edge_contacts']} ({q['edge_good']}) | {_fmt(q['face_error_median_deg'], 1)} ({_fmt(q['face_error_p90_deg'], 1)}) | "
+            f"{q['centred_good'] + q['off_centre_good'] + q['edge_good']} | {q['good_if_face_resolved']} |"
+        )
     lines += ["", "## Tracking precision of the imitation policy", ""]
     lines += [
         "Paddle error at each clip's contact frame, the clip tracked from its first frame (median over clips).",
