@@ -144,7 +144,7 @@ def _bandit(
     from sim_backend.skill_player import load_controller
     from training.rl.checkpoint import saved_config
 
-    config = config_cls(seed=seed, balls_per_update=min(512, max(balls, 32)), **extra)
+    config = config_cls(**{"seed": seed, "balls_per_update": min(512, max(balls, 32)), **extra})
     saved = saved_config(out / "checkpoint.pt")
     if saved is not None:
         # A run resumes (or is exported) with the settings it was started with, and only with those.
@@ -166,12 +166,20 @@ def _bandit(
     return {"bundle": str(path), "balls": learner.balls, "reward": last.get("reward")}
 
 
-def ball_control(balls: int, tracker: Path, out: Path, seed: int) -> dict:
-    """Train (or, with balls=0, just export) the ball-control residual of `tracker`; bundle in `out`."""
+def ball_control(balls: int, tracker: Path, out: Path, seed: int, settings: list[str] = ()) -> dict:
+    """Train (or, with balls=0, just export) the ball-control residual of `tracker`; bundle in `out`.
+    `settings`: `key=value` BallControlConfig settings (a resumed run must be given the same)."""
+    from dataclasses import asdict
+
     from training.ball_control import BallControlConfig, BallControlLearner, export_ball_control
 
+    default = BallControlConfig()
+    changed = asdict(_overrides(list(settings), default))
+    extra = {
+        k: v for k, v in changed.items() if v != getattr(default, k) and k not in ("seed", "total_balls")
+    }
     return _bandit(balls, tracker, out, seed, BallControlLearner, BallControlConfig, export_ball_control,
-                   "ball_control.npz")  # fmt: skip
+                   "ball_control.npz", **extra)  # fmt: skip
 
 
 def mixer(balls: int, tracker: Path, out: Path, seed: int, ball_control: Path | None = None) -> dict:
@@ -440,6 +448,7 @@ def main() -> None:
     bc.add_argument("--tracker", default="presets/controllers/tracker.npz")
     bc.add_argument("--out", default="runs/ball_control")
     bc.add_argument("--seed", type=int, default=0)
+    bc.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="BallControlConfig settings")
     sl = sub.add_parser(
         "skill-level",
         help="the whole skill level from scratch in resumable stages (tracker, ball control, mixer, evaluation)",
@@ -504,7 +513,7 @@ def main() -> None:
                              args.install, envs=args.envs, mixer_balls=args.mixer_balls)  # fmt: skip
         print(json.dumps(result, default=str))
     elif args.command == "ball-control":
-        print(json.dumps(ball_control(args.balls, Path(args.tracker), Path(args.out), args.seed)))
+        print(json.dumps(ball_control(args.balls, Path(args.tracker), Path(args.out), args.seed, args.set)))
     elif args.command == "mixer":
         from sim_backend.skill_player import DEFAULT_BALL_CONTROL, load_ball_control
 

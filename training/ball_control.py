@@ -54,6 +54,9 @@ class BallControlConfig:
     ball_weight: float = 0.8
     upright_weight: float = 0.2
     paddle_sigma_m: float = 0.1
+    # The paddle term of a touched ball on the paddle-ball distance at the contact (Eq. 5 at that
+    # instant: a ball met by the rim scores less than one met by the blade's centre) instead of as if 0.
+    paddle_at_contact: bool = False
     landing_sigma_m: float = 0.3
     max_hits: int = 5
     checkpoint_every_updates: int = 2
@@ -63,7 +66,11 @@ class BallControlConfig:
 
 def ball_reward(rec: StrokeRecord, cfg: BallControlConfig) -> float:
     """The one-step reward of one ball (see the module docstring)."""
-    d = 0.0 if rec.hit else rec.closest_m
+    if rec.hit:
+        at_contact = cfg.paddle_at_contact and rec.contact_blade is not None
+        d = float(np.linalg.norm(rec.contact_blade)) if at_contact else 0.0
+    else:
+        d = rec.closest_m
     r = cfg.paddle_weight * math.exp(-(d**2) / (2 * cfg.paddle_sigma_m**2)) if math.isfinite(d) else 0.0
     if rec.good:
         r += cfg.ball_weight * math.exp(-(rec.landing_error_m**2) / (2 * cfg.landing_sigma_m**2))

@@ -23,6 +23,19 @@ def test_the_reward_adds_paddle_landing_and_upright_terms():
     assert ball_reward(fell, cfg) == 0.0
 
 
+def test_with_paddle_at_contact_a_ball_met_by_the_rim_scores_less_than_one_met_by_the_centre():
+    cfg = BallControlConfig(paddle_at_contact=True)
+    centre = StrokeRecord("forehand_push", (1.0, 0.0), True, hit=True, landing_xy=(-0.5, 0.0))
+    centre.contact_blade = np.array([0.0, 0.0, 0.0252])  # on the face, at the blade centre
+    rim = StrokeRecord("forehand_push", (1.0, 0.0), True, hit=True, landing_xy=(-0.5, 0.0))
+    rim.contact_blade = np.array([0.06, 0.06, 0.0])  # 8.5 cm out, in the blade's plane: the rim
+    # 0.8 exp(-d^2 / (2 0.1^2)) + 0.2 upright, d the paddle-ball distance at the contact.
+    assert math.isclose(ball_reward(centre, cfg), 0.8 * math.exp(-(0.0252**2) / 0.02) + 0.2)
+    assert math.isclose(ball_reward(rim, cfg), 0.8 * math.exp(-0.0072 / 0.02) + 0.2)
+    # Without the setting (the shipped residual's reward) every touch scores the full paddle term.
+    assert ball_reward(rim, BallControlConfig()) == 1.0
+
+
 def test_the_residual_moves_the_contact_point_turns_and_retimes_the_stroke():
     from sim_backend.flight import BallState
     from sim_backend.reference import StrokeLibrary, rot_z
