@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import subprocess
 import sys
@@ -76,9 +77,17 @@ def _overrides(pairs: list[str], config):
 
 
 def imitate(
-    skill: str, samples: int, out: Path, n_envs: int, seed: int, motions: Path, overrides: list[str] = ()
+    skill: str,
+    samples: int,
+    out: Path,
+    n_envs: int,
+    seed: int,
+    motions: Path,
+    overrides: list[str] = (),
+    init: Path | None = None,
 ) -> dict:
-    """Train the latent-conditioned imitation policy of `skill` ("universal": every skill's clips)."""
+    """Train the latent-conditioned imitation policy of `skill` ("universal": every skill's clips);
+    `init`: a new run starts from this tracking bundle's actor (a resumed run ignores it)."""
     from sim_backend.bundle import Segment, Spec
     from sim_backend.motion_clip import load_clip
     from training.envs.imitation import ACTION_SPEC
@@ -94,15 +103,20 @@ def imitate(
         list(overrides), ImitationLearnerConfig(n_envs=n_envs, total_samples=samples, seed=seed)
     )
     learner = ImitationLearner(clips, config, out)
+    launch = {"command": " ".join(sys.argv), "commit": _commit(), "from_samples": learner.samples}
+    if init is not None:
+        if learner.samples:
+            print(f"{out}: resuming from its checkpoint; --init {init} ignored", file=sys.stderr)
+        else:
+            learner.init_from_bundle(init)
+            launch["init"] = {
+                "bundle": str(init),
+                "sha256": hashlib.sha256(Path(init).read_bytes()).hexdigest(),
+            }
     launches = out / "launches.jsonl"
     if learner.samples < config.total_samples:
         with open(launches, "a") as f:
-            f.write(
-                json.dumps(
-                    {"command": " ".join(sys.argv), "commit": _commit(), "from_samples": learner.samples}
-                )
-                + "\n"
-            )
+            f.write(json.dumps(launch) + "\n")
     history = learner.train()
     obs_spec = Spec((*IMITATION_OBS.segments, Segment("latent", config.latent_size)))
     manifest = {
@@ -436,6 +450,7 @@ def main() -> None:
     im.add_argument("--envs", type=int, default=64)
     im.add_argument("--seed", type=int, default=0)
     im.add_argument("--motions", default="presets/motions")
+    im.add_argument("--init", default=None, help="a new run starts from this tracking bundle's actor")
     im.add_argument(
         "--set", nargs="*", default=[], metavar="KEY=VALUE", help="ImitationLearnerConfig settings"
     )
@@ -542,6 +557,7 @@ def main() -> None:
                     args.seed,
                     Path(args.motions),
                     args.set,
+                    Path(args.init) if args.init else None,
                 )
             )
         )

@@ -68,3 +68,59 @@ def test_command_line_settings_override_the_config():
     assert cfg.encoder_weight == ImitationLearnerConfig().encoder_weight  # untouched
     with pytest.raises(SystemExit, match="unknown setting"):
         _overrides(["bogus=1"], ImitationLearnerConfig())
+
+
+def _bundle_of(learner, path, latent):
+    spec = Spec((*OBS_SPEC.segments, Segment("latent", latent)))
+    manifest = {"name": "t", "kind": "imitation", "skill": None, "control_hz": 30.0}
+    return export_actor(path, learner.policy, _with_latent(learner), spec, ACTION_SPEC, manifest)
+
+
+def test_a_new_run_starts_from_a_bundle_and_acts_as_the_bundle_does(tmp_path):
+    import pytest
+
+    from sim_backend.bundle import BundleError
+
+    clips = [_arm_swing_clip(0.3), _arm_swing_clip(0.5)]
+    cfg = ImitationLearnerConfig(n_envs=8, total_samples=64, latent_size=4, style_hidden=(32,), ppo=SMALL)
+    source = ImitationLearner(clips, cfg, tmp_path / "a", quiet=True)
+    source.train()
+    path = _bundle_of(source, tmp_path / "a.npz", 4)  # float16, as shipped
+    fresh = ImitationLearner(
+        clips, ImitationLearnerConfig(**{**cfg.__dict__, "seed": 7}), tmp_path / "b", quiet=True
+    )
+    obs = np.random.default_rng(0).normal(size=(5, OBS_SPEC.size))
+    z = np.random.default_rng(1).normal(size=(5, 4))
+    z /= np.linalg.norm(z, axis=1, keepdims=True)
+
+    def actions(learner):
+        with torch.no_grad():
+            x = torch.cat([learner.normalizer(torch.as_tensor(obs, dtype=torch.float32)),
+                           torch.as_tensor(z, dtype=torch.float32)], -1)  # fmt: skip
+            return learner.policy.actor(x).double().numpy()
+
+    bundle = load_bundle(path)
+    want = bundle.act(np.concatenate([obs, z], 1))
+    assert np.max(np.abs(actions(fresh) - want)) > 1e-3  # another seed: another actor
+    fresh.init_from_bundle(path)
+    assert np.max(np.abs(actions(fresh) - want)) < 1e-5
+    # A run with samples resumes from its own checkpoint instead.
+    with pytest.raises(ValueError, match="resumes from its checkpoint"):
+        source.init_from_bundle(path)
+    # A bundle of other layers is named, not loaded.
+    wide = ImitationLearner(
+        clips,
+        ImitationLearnerConfig(
+            **{**cfg.__dict__, "ppo": PPOConfig(**{**SMALL.__dict__, "hidden_sizes": (16, 16)})}
+        ),
+        tmp_path / "c",
+        quiet=True,
+    )
+    with pytest.raises(BundleError, match="layers"):
+        wide.init_from_bundle(path)
+    # A bundle for another latent size is named too.
+    other = ImitationLearner(
+        clips, ImitationLearnerConfig(**{**cfg.__dict__, "latent_size": 8}), tmp_path / "d", quiet=True
+    )
+    with pytest.raises(BundleError, match="observations"):
+        other.init_from_bundle(path)

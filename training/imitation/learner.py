@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from sim_backend.bundle import BundleError, load_bundle
 from sim_backend.motion_clip import MotionClip
 from training.envs.imitation import ImitationConfig, ImitationEnv
 from training.imitation.features import FRAME_SIZE, ReferenceTransitions
@@ -127,6 +128,41 @@ class ImitationLearner:
                 counters["wall_s"],
             )
             self._log(f"resumed at {self.samples} samples (update {self.updates})")
+
+    def init_from_bundle(self, path: str | Path, count: float = 1e6) -> None:
+        """Start this new run from a tracking bundle's actor and observation normaliser (a fine-tune of a
+        shipped tracker whose run directory is gone); the critic, style net and optimisers start fresh,
+        and the normaliser goes on updating as if it had seen `count` observations. The bundle must
+        take this learner's observations (its latent appended) and give its actions through the same
+        layers; its float16 weights are taken as stored."""
+        if self.samples:
+            raise ValueError(
+                f"{self.run_dir}: this run has {self.samples} samples and resumes from its checkpoint; "
+                "a bundle can only start a new run"
+            )
+        b = load_bundle(path)
+        n_obs = self.env.obs_size
+        if b.obs_spec.size != n_obs + self.config.latent_size or b.action_spec.size != self.env.action_size:
+            raise BundleError(
+                f"{path}: takes {b.obs_spec.size} observations and gives {b.action_spec.size} actions; this "
+                f"learner has {n_obs} + a {self.config.latent_size}-number latent and {self.env.action_size}"
+            )
+        linears = [m for m in self.policy.actor if isinstance(m, torch.nn.Linear)]
+        have = [tuple(w.shape) for w in b.weights]
+        want = [tuple(m.weight.shape) for m in linears]
+        if have != want or b.activation != self.policy.activation:
+            raise BundleError(
+                f"{path}: layers {have} ({b.activation}), this learner's actor {want} ({self.policy.activation})"
+            )
+        with torch.no_grad():
+            for m, w, bias in zip(linears, b.weights, b.biases, strict=True):
+                m.weight.copy_(torch.as_tensor(w, dtype=m.weight.dtype))
+                m.bias.copy_(torch.as_tensor(bias, dtype=m.bias.dtype))
+            norm = self.normalizer
+            norm.mean.copy_(torch.as_tensor(b.obs_mean[:n_obs]))
+            norm.var.copy_(torch.as_tensor(np.maximum(b.obs_std[:n_obs] ** 2 - norm.epsilon, 0.0)))
+            norm.count.fill_(count)
+        self._log(f"started from {path}")
 
     def _log(self, text: str) -> None:
         if not self.quiet:
