@@ -124,3 +124,23 @@ def test_a_new_run_starts_from_a_bundle_and_acts_as_the_bundle_does(tmp_path):
     )
     with pytest.raises(BundleError, match="observations"):
         other.init_from_bundle(path)
+
+
+def test_the_first_updates_can_train_the_critic_alone(tmp_path):
+    clips = [_arm_swing_clip(0.3), _arm_swing_clip(0.5)]
+    cfg = ImitationLearnerConfig(
+        n_envs=8, total_samples=128, latent_size=4, style_hidden=(32,), ppo=SMALL, actor_frozen_updates=2
+    )
+    learner = ImitationLearner(clips, cfg, tmp_path, quiet=True)
+    actor0 = [p.detach().clone() for p in learner.policy.actor.parameters()]
+    critic0 = [p.detach().clone() for p in learner.policy.critic.parameters()]
+    learner.train()  # two updates of 64 samples: both with the actor held
+    assert all(torch.equal(a, p) for a, p in zip(actor0, learner.policy.actor.parameters(), strict=True))
+    assert any(
+        not torch.equal(c, p) for c, p in zip(critic0, learner.policy.critic.parameters(), strict=True)
+    )
+    more = ImitationLearner(
+        clips, ImitationLearnerConfig(**{**cfg.__dict__, "total_samples": 192}), tmp_path, quiet=True
+    )
+    more.train()  # the third update trains the actor
+    assert any(not torch.equal(a, p) for a, p in zip(actor0, more.policy.actor.parameters(), strict=True))

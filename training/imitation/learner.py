@@ -55,6 +55,9 @@ class ImitationLearnerConfig:
     style_lr: float = 1e-4
     style_batch: int = 2048
     checkpoint_every_updates: int = 10
+    # The first this many updates of a run train the critic alone (the actor held): for a run started
+    # from a bundle (`init_from_bundle`), whose critic starts from nothing.
+    actor_frozen_updates: int = 0
     seed: int = 0
     device: str = "auto"
     env: ImitationConfig = field(default_factory=ImitationConfig)
@@ -294,6 +297,8 @@ class ImitationLearner:
             mu_b = self.policy.actor(torch.cat([x[:, :-latent], z_b], -1))
             div = diversity_loss(dist.mean, mu_b, z_a, z_b)
             loss = policy_loss + ppo.value_coef * value_loss + cfg.diversity_weight * div
+            if self.updates < cfg.actor_frozen_updates:
+                loss = ppo.value_coef * value_loss  # the actor held while the critic catches up
             self.optimizer.zero_grad()
             loss.backward()
             torch.nn.utils.clip_grad_norm_(self.policy.parameters(), ppo.max_grad_norm)
