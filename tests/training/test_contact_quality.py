@@ -62,10 +62,10 @@ def test_the_scenario_returns_the_ball_to_the_far_half():
     land, clearance = _landing_of(NORMAL)
     assert land is not None and clearance > 0 and 0.0 < land.pos[0] < 1.37 and abs(land.pos[1]) < 0.76
     planner = RacketPlanner()
-    assert lands_on_far_half(BALL_IN, NORMAL, SWING, BallPhysics(), planner)
+    assert lands_on_far_half(BALL_IN, NORMAL, SWING, planner)
     # Face turned down 60 degrees: into the own court or the net, not a return.
     down = _unit((1.0, 0.05, -1.5))
-    assert not lands_on_far_half(BALL_IN, down, SWING, BallPhysics(), planner)
+    assert not lands_on_far_half(BALL_IN, down, SWING, planner)
 
 
 @pytest.mark.parametrize("tilt_deg", [4.0, 10.0])

@@ -144,12 +144,14 @@ def ball_on_blade(ball_pos, paddle, dt_s: float) -> np.ndarray:
 
 
 def _step(world: BallWorld, group: BodyGroup, controller, t: float, substeps: int):
+    """One body step; returns the world time after it, the ball's contacts and the paddle command the
+    ball world moved the paddle from."""
     c = group.paddle(0)
     world.set_paddle_one(0, 0, c.pos, c.quat, c.vel, c.angvel)
     contacts = world.advance(substeps)
     controller.act(t, group.data, c)
     group.step()
-    return float(world.time[0]), contacts
+    return float(world.time[0]), contacts, c
 
 
 def _park(world: BallWorld) -> None:
@@ -170,7 +172,7 @@ def _run(world, group, controller, t: float, duration_s: float, substeps: int) -
     end = t + duration_s
     while t < end - 1e-9:
         _park(world)
-        t, _ = _step(world, group, controller, t, substeps)
+        t, _, _ = _step(world, group, controller, t, substeps)
     return t
 
 
@@ -182,8 +184,8 @@ def _play_ball(world, group, controller, rec: StrokeRecord, t: float, substeps: 
     next_sample = t
     contact_t = None
     while True:
-        sent, t_sent = group.paddle(0), t  # what this step's ball world moves the paddle from
-        t, contacts = _step(world, group, controller, t, substeps)
+        t_sent = t
+        t, contacts, sent = _step(world, group, controller, t, substeps)
         next_sample = _sample(history, t, next_sample, group, p)
         if not rec.hit:
             rec.closest_m = min(
@@ -235,7 +237,7 @@ def _finish_window(rec, history, contact_t, world, group, controller, t, substep
     next_sample = history[-1][0] + 1.0 / 30.0 if history else t
     while t < contact_t + 0.2:
         _park(world)
-        t, _ = _step(world, group, controller, t, substeps)
+        t, _, _ = _step(world, group, controller, t, substeps)
         next_sample = _sample(history, t, next_sample, group, p)
     times = np.array([h[0] for h in history])
     frames = np.stack([h[1] for h in history])

@@ -145,11 +145,11 @@ def summarize(result: DrillResult, clips: Sequence[MotionClip], discriminators: 
 CENTRED_M = 0.04
 
 
-def lands_on_far_half(
-    ball: BallState, normal, racket_vel, physics: BallPhysics, planner: RacketPlanner
-) -> bool:
+def lands_on_far_half(ball: BallState, normal, racket_vel, planner: RacketPlanner) -> bool:
     """Whether a ball struck by a racket with `normal` (toward the ball) moving at `racket_vel` clears
-    the net and first comes down on the far half (x > 0: the drill's player is on side 0)."""
+    the net and first comes down on the far half (x > 0: the drill's player is on side 0), by the
+    impact model and flight predictor of `planner`'s physics."""
+    physics = planner.physics
     imp = racket_hit(ball.vel, ball.spin, tuple(normal), tuple(racket_vel), physics.paddle_restitution,
                      physics.paddle_friction)  # fmt: skip
     land, clearance = landing(BallState(ball.t_s, ball.pos, imp.vel_out, imp.spin_out), aero=planner.aero)
@@ -191,9 +191,10 @@ def contact_quality(strokes: Sequence[StrokeRecord], physics: BallPhysics = Ball
     planner = RacketPlanner(physics)
     touched = [s for s in strokes if s.hit and s.contact_blade is not None]
     bands = {"centred": [0, 0], "off_centre": [0, 0], "edge": [0, 0]}
-    face_err, replay_good, unsolved = [], 0, 0
+    face_err, radial, replay_good, unsolved = [], [], 0, 0
     for s in touched:
         r = math.hypot(s.contact_blade[0], s.contact_blade[1])
+        radial.append(r)
         band = "centred" if r < CENTRED_M else ("off_centre" if r <= PADDLE.blade_radius_m else "edge")
         bands[band][0] += 1
         bands[band][1] += int(s.good)
@@ -205,8 +206,7 @@ def contact_quality(strokes: Sequence[StrokeRecord], physics: BallPhysics = Ball
             unsolved += 1
             continue
         face_err.append(math.degrees(math.acos(float(np.clip(np.dot(n, want), -1.0, 1.0)))))
-        replay_good += lands_on_far_half(s.contact_ball, want, s.contact_racket_vel, physics, planner)
-    radial = [math.hypot(s.contact_blade[0], s.contact_blade[1]) for s in touched]
+        replay_good += lands_on_far_half(s.contact_ball, want, s.contact_racket_vel, planner)
     return {
         "contacts": len(touched),
         "blade_offset_median_m": float(np.median(radial)) if radial else math.nan,

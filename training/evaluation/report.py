@@ -286,14 +286,15 @@ def write_report(results: list[dict], out_dir: Path, notes: str = "") -> tuple[P
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for r in results:
-        q = r["training_balls"].get("contact_quality")
+        a = r["training_balls"]
+        q = a.get("contact_quality")
         if not q:
             continue
         lines.append(
             f"| {r['name']} | {q['contacts']} | {_fmt(q['blade_offset_median_m'] * 100, 1)} | "
             f"{q['centred_contacts']} ({q['centred_good']}) | {q['off_centre_contacts']} ({q['off_centre_good']}) | "
             f"{q['edge_contacts']} ({q['edge_good']}) | {_fmt(q['face_error_median_deg'], 1)} ({_fmt(q['face_error_p90_deg'], 1)}) | "
-            f"{q['centred_good'] + q['off_centre_good'] + q['edge_good']} | {q['good_if_face_resolved']} |"
+            f"{a['good_returns']} | {q['good_if_face_resolved']} |"
         )
     lines += ["", "## Tracking precision of the imitation policy", ""]
     lines += [
