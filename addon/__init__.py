@@ -1,7 +1,7 @@
 """The Blender layer: properties, operators, panels, preferences, scene/rig building and baking.
 
-It reaches the backend through `sim_backend.match.simulate` (in a worker process, see worker.py)
-and reads recordings with `sim_backend.recording.load_recording` (numpy only).
+It reaches the backend through `sim_backend.match.loop.simulate` (in a worker process, see worker.py)
+and reads recordings with `sim_backend.io.recording.load_recording` (numpy only).
 """
 
 from __future__ import annotations

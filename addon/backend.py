@@ -48,8 +48,8 @@ def release_sim_backend() -> None:
 
 
 def load_recording(path: str | Path):
-    """`sim_backend.recording.load_recording` (numpy only; no MuJoCo)."""
+    """`sim_backend.io.recording.load_recording` (numpy only; no MuJoCo)."""
     ensure_sim_backend()
-    from sim_backend.recording import load_recording as load
+    from sim_backend.io.recording import load_recording as load
 
     return load(path)

@@ -52,7 +52,7 @@ def forward_kinematics(config, qpos: np.ndarray) -> dict[str, np.ndarray]:
     """Body positions (T, 15, 3), paddle position (T, 3) and quaternion (T, 4) of the humanoid at qpos."""
     import mujoco
 
-    from sim_backend.body_world import build_body_world
+    from sim_backend.world.body_world import build_body_world
 
     world = build_body_world([config])
     player = world.players[0]
@@ -81,9 +81,9 @@ def foot_contact(body_pos: np.ndarray, fps: float) -> np.ndarray:
 
 def build_clip(request: dict[str, Any], qpos: np.ndarray) -> tuple[dict[str, np.ndarray], list[str]]:
     """The clip's fields from `qpos` (T, 38) and the request; and notes on what was adjusted."""
-    from sim_backend.body_world import stance_x_m
-    from sim_backend.humanoid import BODY_NAMES, PlayerConfig, joint_names, joint_ranges_rad
-    from sim_backend.skills import SKILLS
+    from sim_backend.skill.catalog import SKILLS
+    from sim_backend.world.body_world import stance_x_m
+    from sim_backend.world.humanoid import BODY_NAMES, PlayerConfig, joint_names, joint_ranges_rad
 
     fps, skill = float(request["fps"]), str(request["skill"])
     if fps < MIN_FPS:
@@ -157,7 +157,7 @@ def build_clip(request: dict[str, Any], qpos: np.ndarray) -> tuple[dict[str, np.
 
 def write_clip(request: dict[str, Any], qpos: np.ndarray, out: str | Path) -> list[str]:
     """Build the clip and write it atomically (a deflated .npz like the library's); returns the notes."""
-    from sim_backend.atomic import atomic_write
+    from sim_backend.io.atomic import atomic_write
 
     fields, notes = build_clip(request, qpos)
     out = Path(out)

@@ -95,9 +95,9 @@ def _tag(obj: bpy.types.Object, role: str, coll: bpy.types.Collection) -> bpy.ty
 
 
 def build_arena(scene: bpy.types.Scene) -> list[bpy.types.Object]:
-    """Floor, table (top, lines, legs) and net from sim_backend.dimensions; replaces an earlier arena."""
+    """Floor, table (top, lines, legs) and net from sim_backend.world.dimensions; replaces an earlier arena."""
     ensure_sim_backend()
-    from sim_backend.dimensions import FLOOR, NET, TABLE
+    from sim_backend.world.dimensions import FLOOR, NET, TABLE
 
     for obj in owned(scene):
         if obj[ROLE].startswith("arena_"):

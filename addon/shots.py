@@ -20,7 +20,7 @@ TARGET_SIZE_M = 0.06
 
 def _table():
     ensure_sim_backend()
-    from sim_backend.dimensions import TABLE
+    from sim_backend.world.dimensions import TABLE
 
     return TABLE
 

@@ -61,8 +61,8 @@ def match_settings(request: dict[str, Any]):
 
 def simulate_to_file(request: dict[str, Any], out: str | os.PathLike[str], progress=None) -> Path:
     """Simulate `request` in this process and save the recording at `out` (atomically)."""
-    from sim_backend.match import simulate
-    from sim_backend.recording import save_recording
+    from sim_backend.io.recording import save_recording
+    from sim_backend.match.loop import simulate
 
     recording = simulate(match_settings(request), progress=progress)
     save_recording(recording, out)

@@ -28,7 +28,7 @@ FPS = 60
 
 def cut(rec, duration_s: float):
     """The first `duration_s` seconds of a recording (events up to then)."""
-    from sim_backend.recording import Recording
+    from sim_backend.io.recording import Recording
 
     n = int((rec.time < rec.time[0] + duration_s + 1e-9).sum())
     return Recording(
@@ -50,8 +50,8 @@ def cut(rec, duration_s: float):
 
 def main() -> int:
     bpy = install_extension()
-    from sim_backend.match import simulate
-    from sim_backend.recording import save_recording
+    from sim_backend.io.recording import save_recording
+    from sim_backend.match.loop import simulate
     from sim_backend.settings import MatchSettings, PlayerSpec
 
     folder = Path(tempfile.mkdtemp(prefix="tts-bench-"))

@@ -27,13 +27,13 @@ sys.path.insert(0, str(ROOT))
 
 from sections import kept_sections  # noqa: E402
 
-from sim_backend.ball_world import BallWorld  # noqa: E402
-from sim_backend.envs import DrillEnv  # noqa: E402
-from sim_backend.envs.body_batch import BodyBatch  # noqa: E402
-from sim_backend.humanoid import PlayerConfig, ready_pose  # noqa: E402
-from sim_backend.match import simulate  # noqa: E402
+from sim_backend.io.summary import summarize  # noqa: E402
+from sim_backend.match.loop import simulate  # noqa: E402
 from sim_backend.settings import MatchSettings, PlayerSpec  # noqa: E402
-from sim_backend.summary import summarize  # noqa: E402
+from sim_backend.world.ball_world import BallWorld  # noqa: E402
+from sim_backend.world.humanoid import PlayerConfig, ready_pose  # noqa: E402
+from training.envs import DrillEnv  # noqa: E402
+from training.envs.body_batch import BodyBatch  # noqa: E402
 
 
 def best_of(fn, repeats: int = 3) -> float:

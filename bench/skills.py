@@ -24,15 +24,11 @@ sys.path.insert(0, str(ROOT))
 from sections import write_section  # noqa: E402
 
 import training  # noqa: E402, F401  (torch's import order; see docs/decisions.md)
-from sim_backend.humanoid import PlayerConfig  # noqa: E402
-from sim_backend.launcher import LaunchSpec  # noqa: E402
-from sim_backend.reference import StrokeLibrary  # noqa: E402
-from sim_backend.skill_player import (  # noqa: E402
-    SkillController,
-    load_ball_control,
-    load_controller,
-    load_mixer,
-)
+from sim_backend.ballistics.launcher import LaunchSpec  # noqa: E402
+from sim_backend.skill.controller import SkillController  # noqa: E402
+from sim_backend.skill.loaders import load_ball_control, load_controller, load_mixer  # noqa: E402
+from sim_backend.skill.reference import StrokeLibrary  # noqa: E402
+from sim_backend.world.humanoid import PlayerConfig  # noqa: E402
 from training.evaluation.drill import run_drill  # noqa: E402
 
 

@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from sim_backend.recording import RecordingError, load_recording, save_recording
+from sim_backend.io.recording import RecordingError, load_recording, save_recording
 from sim_backend.settings import DEFAULT_TOSS_HEIGHT_M, MatchSettings, PlayerSpec, SettingsError, load_shots
 
 
@@ -84,8 +84,8 @@ def _check_output(path: str | Path, what: str, suffixes: tuple[str, ...] = ()) -
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    from sim_backend.match import simulate
-    from sim_backend.usd_export import USD_SUFFIXES
+    from sim_backend.io.usd_export import USD_SUFFIXES
+    from sim_backend.match.loop import simulate
 
     settings = _settings(args)
     _check_output(args.out, "--out")
@@ -96,18 +96,18 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     path = save_recording(rec, args.out)
     bar.done(f"{rec.duration_s:.1f} s of play, {len(rec.events_of('point'))} points -> {path}")
     if args.usd:
-        from sim_backend.usd_export import export_usd
+        from sim_backend.io.usd_export import export_usd
 
         print(f"USD: {export_usd(rec, args.usd)}")
     if args.preview:
-        from sim_backend.preview import write_contact_sheet
+        from sim_backend.io.preview import write_contact_sheet
 
         print(f"preview: {write_contact_sheet(rec, args.preview)}")
     return 0
 
 
 def cmd_export_usd(args: argparse.Namespace) -> int:
-    from sim_backend.usd_export import USD_SUFFIXES, export_usd
+    from sim_backend.io.usd_export import USD_SUFFIXES, export_usd
 
     _check_output(args.out, "out", USD_SUFFIXES)
     rec = load_recording(args.recording)
@@ -116,7 +116,7 @@ def cmd_export_usd(args: argparse.Namespace) -> int:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    from sim_backend.summary import format_summary, summarize
+    from sim_backend.io.summary import format_summary, summarize
 
     summary = summarize(load_recording(args.recording))
     print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
@@ -124,7 +124,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 
 
 def cmd_preview(args: argparse.Namespace) -> int:
-    from sim_backend.preview import write_contact_sheet
+    from sim_backend.io.preview import write_contact_sheet
 
     print(write_contact_sheet(load_recording(args.recording), args.out))
     return 0

@@ -7,9 +7,10 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from sim_backend.ball_world import BallPhysics
-from sim_backend.dimensions import GRAVITY_MPS2, TABLE
-from sim_backend.skills import check_skill
+from sim_backend.strategy.base import Shot
+from sim_backend.strategy.registry import DEFAULT_STRATEGY, STRATEGIES
+from sim_backend.world.dimensions import GRAVITY_MPS2
+from sim_backend.world.physics import BallPhysics
 
 MODES = ("rally", "match")
 PLAYER_KINDS = ("floating", "humanoid")
@@ -31,6 +32,8 @@ class PlayerSpec:
     speed_noise: float = 0.02
     # A humanoid's controller: "" for the shipped one, a bundle path, or "none" (holds its ready pose).
     controller: str = ""
+    # How the player chooses each shot: a name in sim_backend.strategy.registry.STRATEGIES.
+    strategy: str = DEFAULT_STRATEGY
 
     def validate(self, where: str) -> None:
         if self.kind not in PLAYER_KINDS:
@@ -45,39 +48,20 @@ class PlayerSpec:
             raise SettingsError(
                 f"{where}.controller must be a bundle path, '' or 'none', got {self.controller!r}"
             )
+        if self.strategy not in STRATEGIES:
+            raise SettingsError(
+                f"{where}.strategy: unknown strategy {self.strategy!r}; known: {', '.join(STRATEGIES)}"
+            )
         for name, hi in (("normal_noise_rad", 0.2), ("speed_noise", 0.5)):
             v = getattr(self, name)
             if not (math.isfinite(v) and 0.0 <= v <= hi):
                 raise SettingsError(f"{where}.{name} must be between 0 and {hi}, got {v!r}")
 
 
-@dataclass(frozen=True)
-class Shot:
-    """One directed shot: which player plays it (None: whoever's turn), the skill and the landing target."""
-
-    skill: str
-    target_xy: tuple[float, float]
-    player: int | None = None
-
-    def validate(self, where: str) -> None:
-        try:
-            check_skill(self.skill)
-        except ValueError as e:
-            raise SettingsError(f"{where}.skill: {e}") from None
-        if self.player not in (None, 0, 1):
-            raise SettingsError(f"{where}.player must be 0, 1 or null, got {self.player!r}")
-        x, y = self.target_xy
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise SettingsError(f"{where}.target must be finite, got {list(self.target_xy)}")
-        if not (abs(x) <= TABLE.half_length_m and abs(y) <= TABLE.half_width_m) or abs(x) < 0.05:
-            raise SettingsError(
-                f"{where}.target {list(self.target_xy)} is off the table: |x| must be in [0.05, "
-                f"{TABLE.half_length_m}] and |y| at most {TABLE.half_width_m} m"
-            )
-        if self.player is not None and (x < 0) == (self.player == 0):
-            raise SettingsError(
-                f"{where}.target {list(self.target_xy)} is on player {self.player}'s own half"
-            )
+def _check_shot(shot: Shot, where: str) -> None:
+    problem = shot.problem(where)
+    if problem is not None:
+        raise SettingsError(problem)
 
 
 # A 2.4 m/s toss: about 29 cm above the hand.
@@ -123,7 +107,7 @@ class MatchSettings:
         for i, p in enumerate(self.players):
             p.validate(f"players[{i}]")
         for i, s in enumerate(self.shots):
-            s.validate(f"shots[{i}]")
+            _check_shot(s, f"shots[{i}]")
         if self.first_server not in (0, 1):
             raise SettingsError(f"first_server must be 0 or 1, got {self.first_server!r}")
         for name, lo, hi in (
@@ -189,6 +173,6 @@ def load_shots(path: str | Path) -> tuple[Shot, ...]:
         ):
             raise SettingsError(f"shots[{i}].target must be [x, y] in metres, got {target!r}")
         shot = Shot(str(item["skill"]), (float(target[0]), float(target[1])), item.get("player"))
-        shot.validate(f"shots[{i}]")
+        _check_shot(shot, f"shots[{i}]")
         shots.append(shot)
     return tuple(shots)

@@ -88,10 +88,10 @@ def imitate(
 ) -> dict:
     """Train the latent-conditioned imitation policy of `skill` ("universal": every skill's clips);
     `init`: a new run starts from this tracking bundle's actor (a resumed run ignores it)."""
-    from sim_backend.bundle import Segment, Spec
-    from sim_backend.motion_clip import load_clip
-    from training.envs.imitation import ACTION_SPEC
-    from training.envs.imitation import OBS_SPEC as IMITATION_OBS
+    from sim_backend.io.motion_clip import load_clip
+    from sim_backend.skill.bundle import Segment, Spec
+    from training.imitation.env import ACTION_SPEC
+    from training.imitation.env import OBS_SPEC as IMITATION_OBS
     from training.imitation.learner import ImitationLearner, ImitationLearnerConfig
 
     pattern = "*.npz" if skill == "universal" else f"{skill}_*.npz"
@@ -155,7 +155,7 @@ def _bandit(
     """Train (or, with balls=0, just export) a one-decision-per-ball learner on top of `tracker`."""
     from dataclasses import replace
 
-    from sim_backend.skill_player import load_controller
+    from sim_backend.skill.loaders import load_controller
     from training.rl.checkpoint import saved_config
 
     config = config_cls(**{"seed": seed, "balls_per_update": min(512, max(balls, 32)), **extra})
@@ -199,8 +199,8 @@ def ball_control(balls: int, tracker: Path, out: Path, seed: int, settings: list
 def mixer(balls: int, tracker: Path, out: Path, seed: int, ball_control: Path | None = None) -> dict:
     """Train (or, with balls=0, just export) the mixer on top of `tracker` and the ball-control residual
     `ball_control` (None: the analytic ball control alone); bundle in `out`."""
-    from sim_backend.bundle import BundleError
-    from sim_backend.skill_player import load_ball_control
+    from sim_backend.skill.bundle import BundleError
+    from sim_backend.skill.loaders import load_ball_control
     from training.mixer import MixerConfig, MixerLearner, export_mixer
 
     residual = ""
@@ -217,7 +217,7 @@ def mixer(balls: int, tracker: Path, out: Path, seed: int, ball_control: Path | 
 def rally_sheet(path: Path, tracker: str = "", points: int = 6, seeds: range = range(0, 12)) -> Path | None:
     """Rallies between two humanoids on the shipped controllers: the seed whose recording has the most
     humanoid paddle contacts (serves and returns), as a contact sheet (None if none touches the ball)."""
-    from sim_backend.match import simulate
+    from sim_backend.match.loop import simulate
     from sim_backend.settings import MatchSettings, PlayerSpec
     from training.evaluation.sheet import stroke_sheet
 
@@ -240,9 +240,9 @@ def humanoid_sheet(path: Path, tracker: str, points: int = 12, seeds: range = ra
     returns the ball at least three times: a contact sheet of its strokes (None if it never does). The
     humanoid's shots are listed, every skill in turn, so that the sheet shows them all rather than the
     pushes a humanoid plays in a rally of its own choosing."""
-    from sim_backend.match import simulate
+    from sim_backend.match.loop import simulate
     from sim_backend.settings import MatchSettings, PlayerSpec, Shot
-    from sim_backend.skills import SKILLS
+    from sim_backend.skill.catalog import SKILLS
     from training.evaluation.sheet import stroke_sheet
 
     shots = tuple(Shot(skill, (-0.8, 0.0), 1) for _ in range(points) for skill in SKILLS)
@@ -279,16 +279,16 @@ def evaluate_skills(
     left out), and write the report. With a residual, a row without it is added (the pipeline's install
     decision). `sheets`: also the stroke and rally contact sheets. `jobs`: rows evaluated at once, each
     in its own process (the drill is single-threaded; every row's balls are the same whatever `jobs`)."""
-    from sim_backend.bundle import BundleError
-    from sim_backend.motion_clip import load_clip
-    from sim_backend.reference import StrokeLibrary
-    from sim_backend.skill_player import (
+    from sim_backend.io.motion_clip import load_clip
+    from sim_backend.skill.bundle import BundleError
+    from sim_backend.skill.loaders import (
         DEFAULT_CONTROLLER,
         DEFAULT_MIXER,
         load_ball_control,
         load_controller,
         load_mixer,
     )
+    from sim_backend.skill.reference import StrokeLibrary
     from training.evaluation.metrics import TestDiscriminators
     from training.evaluation.report import (
         ROW_ANALYTIC,
@@ -530,7 +530,7 @@ def main() -> None:
     elif args.command == "ball-control":
         print(json.dumps(ball_control(args.balls, Path(args.tracker), Path(args.out), args.seed, args.set)))
     elif args.command == "mixer":
-        from sim_backend.skill_player import DEFAULT_BALL_CONTROL, load_ball_control
+        from sim_backend.skill.loaders import DEFAULT_BALL_CONTROL, load_ball_control
 
         if args.ball_control is None:
             tied = DEFAULT_BALL_CONTROL.exists() and load_ball_control(args.tracker, DEFAULT_BALL_CONTROL)

@@ -1,9 +1,9 @@
 """Ball control, learned: a residual on top of the analytic stroke choice, trained by PPO in the drill.
 
-For each ball the analytic ball control (sim_backend.skill_player.BallControl) picks the stroke,
+For each ball the analytic ball control (sim_backend.skill.controller.BallControl) picks the stroke,
 its variation, timing, floor shift and aim from the flight prediction. It cannot know how the
 tracking policy will actually execute the stroke (late, short, drifting). The learned part
-omega(a | context) sees what the analytic choice saw and chose (sim_backend.skill_player.BALL_CONTEXT:
+omega(a | context) sees what the analytic choice saw and chose (sim_backend.skill.controller.BALL_CONTEXT:
 the ball at contact, the target, the skill command, the chosen contact point, aim, lead and move) and
 outputs a correction (BALL_ACTION: contact offset, yaw, timing). One decision per ball, so PPO runs
 as a contextual bandit: every ball is a one-step episode.
@@ -26,10 +26,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from sim_backend.humanoid import PlayerConfig
-from sim_backend.launcher import LaunchSpec
-from sim_backend.reference import StrokeLibrary
-from sim_backend.skill_player import BALL_ACTION, BALL_CONTEXT, SkillController
+from sim_backend.ballistics.launcher import LaunchSpec
+from sim_backend.skill.ball_control import BALL_ACTION, BALL_CONTEXT
+from sim_backend.skill.controller import SkillController
+from sim_backend.skill.reference import StrokeLibrary
+from sim_backend.world.humanoid import PlayerConfig
 from training.evaluation.drill import StrokeRecord, run_drill
 from training.rl.checkpoint import load_checkpoint, save_checkpoint
 from training.rl.modules import ActorCritic

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from sim_backend.bundle import Spec, save_bundle
+from sim_backend.skill.bundle import Spec, save_bundle
 from training.rl.modules import ActorCritic
 from training.rl.normalizer import RunningNormalizer
 
@@ -23,7 +23,7 @@ def export_actor(
     output: str = "identity",
     dtype: type = np.float16,
 ) -> Path:
-    """Write the actor's deterministic mean as a bundle (see sim_backend.bundle for the format)."""
+    """Write the actor's deterministic mean as a bundle (see sim_backend.skill.bundle for the format)."""
     linears = [m for m in policy.actor if isinstance(m, torch.nn.Linear)]
     weights = [m.weight.detach().cpu().double().numpy() for m in linears]
     biases = [m.bias.detach().cpu().double().numpy() for m in linears]

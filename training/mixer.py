@@ -5,9 +5,9 @@ commanded skill policy's by a per-joint weight phi (Eq. 8), all other policies f
 actions come from the one frozen tracker, following two references: the commanded skill's stroke and
 the universal stroke (the best for the ball of any skill, which the analytic ball control picks: our
 z^u). The mixer sees the commanded stroke's ball context and what the universal choice would do
-(sim_backend.skill_player.MIXER_CONTEXT) and picks, once per ball, a level and a slope per joint group
+(sim_backend.skill.controller.MIXER_CONTEXT) and picks, once per ball, a level and a slope per joint group
 (legs, torso, shoulder, elbow, wrist) of phi's sigmoid in time around the contact
-(sim_backend.skill_player.blend_weights). One decision per ball: PPO as a contextual bandit, as for the
+(sim_backend.skill.controller.blend_weights). One decision per ball: PPO as a contextual bandit, as for the
 ball-control residual (training.ball_control).
 
 Reward, the paper's r = 0.8 r_paddle + 0.8 r_ball + 0.2 r_style: the paddle and ball terms as in
@@ -26,10 +26,12 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from sim_backend.bundle import BundleError, load_bundle
-from sim_backend.motion_clip import load_clip
-from sim_backend.reference import DEFAULT_MOTIONS
-from sim_backend.skill_player import BALL_CONTEXT, MIXER_ACTION, MIXER_CONTEXT, MIXER_GROUPS, SkillController
+from sim_backend.io.motion_clip import load_clip
+from sim_backend.skill.ball_control import BALL_CONTEXT
+from sim_backend.skill.bundle import BundleError, load_bundle
+from sim_backend.skill.controller import SkillController
+from sim_backend.skill.mixer import MIXER_ACTION, MIXER_CONTEXT, MIXER_GROUPS
+from sim_backend.skill.reference import DEFAULT_MOTIONS
 from training.ball_control import BallControlConfig, BallControlLearner, export_bandit
 from training.evaluation.drill import StrokeRecord
 from training.evaluation.metrics import TestDiscriminators

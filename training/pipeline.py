@@ -23,7 +23,7 @@ import sys
 import time
 from pathlib import Path
 
-from sim_backend.atomic import atomic_write
+from sim_backend.io.atomic import atomic_write
 
 
 def _stage(out: Path, name: str, run) -> dict:

@@ -15,7 +15,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from sim_backend.atomic import atomic_write  # noqa: E402
+from sim_backend.io.atomic import atomic_write  # noqa: E402
 
 SKIP = {"update", "samples", "balls", "wall_s", "episodes"}
 

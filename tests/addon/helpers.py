@@ -24,4 +24,4 @@ def simulate_file(scene, path: Path, **settings) -> Path:
 
 def load(path: Path):
     """The recording, read by the installed extension's sim_backend."""
-    return importlib.import_module("sim_backend.recording").load_recording(path)
+    return importlib.import_module("sim_backend.io.recording").load_recording(path)

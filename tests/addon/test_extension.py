@@ -25,7 +25,7 @@ def test_zip_bundles_mujoco_for_both_pythons_but_not_numpy(extension_zip: Path) 
     assert sorted(f"./{w}" for w in wheels) == sorted(generated["wheels"])
     assert generated["platforms"] == [extension_zip.stem.rsplit("-", 1)[1].replace("_", "-")]
     # The extension source is the repo root minus what [build] excludes.
-    assert "__init__.py" in names and "addon/bake.py" in names and "sim_backend/match.py" in names
+    assert "__init__.py" in names and "addon/bake.py" in names and "sim_backend/match/loop.py" in names
     assert not any(n.startswith(("training/", "tests/", "docs/", "tools/")) for n in names)
     # Humanoids play with the shipped tracker and the stroke library; experiments stay out.
     assert "presets/controllers/tracker.npz" in names and "presets/motions/manifest.json" in names

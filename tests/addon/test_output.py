@@ -108,12 +108,12 @@ def test_clip_export_writes_a_library_clip_of_a_simulated_humanoid_stroke(
     scene.tabletennis.recording_path = str(playing_humanoid_recording)
     out = tmp_path / "stroke.npz"
     assert bpy.ops.tabletennis.export_clip(hit_index=mine[0], filepath=str(out)) == {"FINISHED"}
-    clip = importlib.import_module("sim_backend.motion_clip").load_clip(out)  # the library's own reader
+    clip = importlib.import_module("sim_backend.io.motion_clip").load_clip(out)  # the library's own reader
     hit = hits[mine[0]]
     assert clip.skill == hit["skill"] and clip.fps == rec.meta["rate_hz"]
     # The clip is recentred on player 0's stance; its forward kinematics puts the paddle at the
     # contact frame where the recording's paddle sensor had it, moved by the same shift.
-    stance_x = importlib.import_module("sim_backend.body_world").stance_x_m(0)
+    stance_x = importlib.import_module("sim_backend.world.body_world").stance_x_m(0)
     window = np.flatnonzero((rec.time >= hit["t"] - 0.6) & (rec.time <= hit["t"] + 0.4))
     frame = window[clip.contact_frame]
     shift = rec.qpos[0][window[0], 0:2] - np.array([stance_x, 0.0])

@@ -1,6 +1,6 @@
 """Reference ball physics written apart from the simulator: RK4 flight and the Nakashima (2010) rebound.
 
-Nothing here imports sim_backend.ball_world or sim_backend.contact: the formulas are those stated in
+Nothing here imports sim_backend.world.ball_world or sim_backend.world.contact: the formulas are those stated in
 docs/physics.md (MuJoCo's ellipsoid fluid model reduced to a sphere) and the rebound matrices of
 Nakashima et al., "Modeling of rebound phenomenon of a rigid ball with friction and elastic effects"
 (ACC 2010), with the thin-shell inertia I = 2/3 m r^2. Vectors are numpy arrays of shape (n, 3).
@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_backend.dimensions import AIR, BALL, GRAVITY_MPS2
+from sim_backend.world.dimensions import AIR, BALL, GRAVITY_MPS2
 
 
 @dataclass(frozen=True)

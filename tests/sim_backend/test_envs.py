@@ -1,4 +1,4 @@
-"""Batched environments (sim_backend.envs) against the contract, hand computations and the rules.
+"""Batched environments (training.envs) against the contract, hand computations and the rules.
 
 Expected numbers come from the VecEnv contract (shapes, dtypes, errors), hand computations (paddle
 kinematics, heading-frame vectors, the drill's reward formula, the toss's flight), an independent
@@ -15,16 +15,16 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim_backend.ball_world import BallWorld
-from sim_backend.envs import DrillConfig, DrillEnv, MatchEnv, MatchEnvConfig, SideSpec
-from sim_backend.envs.arena_sim import BODY_DT_S, ArenaSim
-from sim_backend.envs.drill import FELL, LANDED, RUNNING
-from sim_backend.flight import BallState
-from sim_backend.floating_player import FloatingPaddlePlayer
-from sim_backend.humanoid import PlayerConfig, joint_names, ready_pose
-from sim_backend.launcher import LaunchSpec
-from sim_backend.planner import RacketPlanner
+from sim_backend.ballistics.flight import BallState
+from sim_backend.ballistics.launcher import LaunchSpec
+from sim_backend.ballistics.planner import RacketPlanner
+from sim_backend.players.floating import FloatingPaddlePlayer
+from sim_backend.world.ball_world import BallWorld
+from sim_backend.world.humanoid import PlayerConfig, joint_names, ready_pose
 from tests.sim_backend.reference_ball import rk4_flight
+from training.envs import DrillConfig, DrillEnv, MatchEnv, MatchEnvConfig, SideSpec
+from training.envs.arena_sim import BODY_DT_S, ArenaSim
+from training.envs.drill import FELL, LANDED, RUNNING
 
 # Hand numbers (dimensions.py / docs): table half length 1.37 m, surface 0.76 m, ball radius 0.02 m.
 # A floating paddle's ready point is 0.35 m behind its end line, 0.22 m above the surface.

@@ -8,14 +8,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim_backend.body_world import READY_KEY, BodyWorld, build_body_world
-from sim_backend.humanoid import (
-    BODY_NAMES,
-    PlayerConfig,
-    joint_names,
-    mirror_action_map,
-    ready_pose,
-)
+from sim_backend.world.body_world import READY_KEY, BodyWorld, build_body_world
+from sim_backend.world.humanoid import BODY_NAMES, PlayerConfig, joint_names, mirror_action_map, ready_pose
 
 # The contract, written out independently of the code under test.
 EXPECTED_BODIES = (

@@ -18,11 +18,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim_backend.ball_world import BallWorld
-from sim_backend.match import simulate
-from sim_backend.recording import load_recording, save_recording
-from sim_backend.rules import FaultReason
+from sim_backend.io.recording import load_recording, save_recording
+from sim_backend.match.loop import simulate
+from sim_backend.match.rules import FaultReason
 from sim_backend.settings import MatchSettings, PlayerSpec, SettingsError, Shot
+from sim_backend.world.ball_world import BallWorld
 
 F = FaultReason
 TABLE_Z = 0.76  # playing surface (ITTF)
@@ -553,8 +553,8 @@ def test_bad_serve_settings_are_refused_by_name(field, value) -> None:
 
 
 def test_cooperative_humanoids_push_on_the_side_the_ball_comes_to():
-    from sim_backend.flight import BallState
-    from sim_backend.match import TargetPicker
+    from sim_backend.ballistics.flight import BallState
+    from sim_backend.match.loop import Strategies
 
     # A ball from player 1's end toward player 0 (at -x, facing +x: its right is -y), crossing
     # player 0's end line (x = -1.37) at y = 0.2 - 0.5 * (2.74 / 5) = -0.074: player 0's right.
@@ -562,21 +562,19 @@ def test_cooperative_humanoids_push_on_the_side_the_ball_comes_to():
     # ... and a ball toward player 1 (at +x, facing -x: its right is +y), crossing at y = -0.3.
     to_p1 = BallState(0.0, (-1.37, -0.3, 1.0), (6.0, 0.0, 0.5), (0.0, 0.0, 0.0))
     humans = (PlayerSpec(kind="humanoid"), PlayerSpec(kind="humanoid", handedness="left"))
-    picker = TargetPicker(MatchSettings(mode="rally", players=humans), np.random.default_rng(0))
+    picker = Strategies(MatchSettings(mode="rally", players=humans), np.random.default_rng(0))
     assert picker.next(0, to_p0).skill == "forehand_push"  # right-hander, ball to its right
     assert picker.next(1, to_p1).skill == "forehand_push"  # left-hander, ball to its left (-y)
-    righty = TargetPicker(
-        MatchSettings(mode="rally", players=(humans[0], humans[0])), np.random.default_rng(0)
-    )
+    righty = Strategies(MatchSettings(mode="rally", players=(humans[0], humans[0])), np.random.default_rng(0))
     assert righty.next(1, to_p1).skill == "backhand_push"
     # Floating players, competitive matches and listed shots keep their skills.
-    floating = TargetPicker(MatchSettings(mode="rally"), np.random.default_rng(0))
+    floating = Strategies(MatchSettings(mode="rally"), np.random.default_rng(0))
     assert {floating.next(0, to_p0).skill for _ in range(20)} == {
         "forehand_drive",
         "backhand_drive",
         "forehand_push",
     }
-    match = TargetPicker(MatchSettings(mode="match", players=humans), np.random.default_rng(0))
+    match = Strategies(MatchSettings(mode="match", players=humans), np.random.default_rng(0))
     assert len({match.next(0, to_p0).skill for _ in range(40)}) == 5
     listed = MatchSettings(mode="rally", players=humans, shots=(Shot("forehand_drive", (1.0, 0.0), 0),))
-    assert TargetPicker(listed, np.random.default_rng(0)).next(0, to_p0).skill == "forehand_drive"
+    assert Strategies(listed, np.random.default_rng(0)).next(0, to_p0).skill == "forehand_drive"

@@ -7,19 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from sim_backend.ball_world import BallPhysics
-from sim_backend.flight import BallState
-from sim_backend.humanoid import PlayerConfig, joint_names
-from sim_backend.humanoid_player import BodyGroup
-from sim_backend.launcher import BallLauncher, LaunchSpec
-from sim_backend.reference import StrokeLibrary
-from sim_backend.skill_player import (
-    MIXER_GROUPS,
-    SkillController,
-    blend_weights,
-    load_controller,
-    mixer_groups,
-)
+from sim_backend.ballistics.flight import BallState
+from sim_backend.ballistics.launcher import BallLauncher, LaunchSpec
+from sim_backend.players.humanoid import BodyGroup
+from sim_backend.skill.controller import SkillController
+from sim_backend.skill.loaders import load_controller
+from sim_backend.skill.mixer import MIXER_GROUPS, blend_weights, mixer_groups
+from sim_backend.skill.reference import StrokeLibrary
+from sim_backend.world.humanoid import PlayerConfig, joint_names
+from sim_backend.world.physics import BallPhysics
 
 
 def _sigmoid(x: float) -> float:
@@ -101,7 +97,7 @@ def test_the_universal_baseline_ignores_the_command_and_explicit_transitions_swi
 
 
 def test_two_humanoids_serve_legally():
-    from sim_backend.match import simulate
+    from sim_backend.match.loop import simulate
     from sim_backend.settings import MatchSettings, PlayerSpec
 
     rec = simulate(
@@ -125,8 +121,8 @@ def test_two_humanoids_serve_legally():
 
 
 def _bundle(tmp_path, kind: str, obs_size: int, name: str = "m.npz"):
-    from sim_backend.bundle import Segment, Spec, save_bundle
-    from sim_backend.skill_player import MIXER_CONTEXT
+    from sim_backend.skill.bundle import Segment, Spec, save_bundle
+    from sim_backend.skill.mixer import MIXER_CONTEXT
 
     manifest = {
         "name": name, "kind": kind, "skill": None, "control_hz": 30.0,
@@ -140,8 +136,8 @@ def _bundle(tmp_path, kind: str, obs_size: int, name: str = "m.npz"):
 
 
 def test_bad_mixer_bundles_are_refused_by_name(tmp_path):
-    from sim_backend.bundle import BundleError, load_bundle
-    from sim_backend.skill_player import load_mixer
+    from sim_backend.skill.bundle import BundleError, load_bundle
+    from sim_backend.skill.loaders import load_mixer
 
     wrong_kind = _bundle(tmp_path, "ball_control", 32, "kind.npz")
     with pytest.raises(BundleError, match="'ball_control' bundle where a 'mixer' one belongs"):

@@ -14,12 +14,13 @@ import math
 import numpy as np
 import pytest
 
-from sim_backend import racket
-from sim_backend.ball_world import BallPhysics, BallWorld
-from sim_backend.dimensions import BALL, PADDLE, TABLE
-from sim_backend.flight import BallState
-from sim_backend.launcher import HARD_LAUNCH, BallLauncher, LaunchSpec
-from sim_backend.planner import RacketPlanner, ballistic_velocity
+from sim_backend.ballistics import racket
+from sim_backend.ballistics.flight import BallState
+from sim_backend.ballistics.launcher import HARD_LAUNCH, BallLauncher, LaunchSpec
+from sim_backend.ballistics.planner import RacketPlanner, ballistic_velocity
+from sim_backend.world.ball_world import BallWorld
+from sim_backend.world.dimensions import BALL, PADDLE, TABLE
+from sim_backend.world.physics import BallPhysics
 from tests.sim_backend.reference_ball import nakashima_rebound
 
 PHYS = BallPhysics()

@@ -8,13 +8,19 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim_backend.ball_world import BallPhysics
-from sim_backend.body_world import build_body_world
-from sim_backend.dimensions import GRAVITY_MPS2
-from sim_backend.flight import CONTACT_Z_M, BallState
-from sim_backend.humanoid import PlayerConfig, joint_names, joint_ranges_rad, ready_pose, ready_root_quat
-from sim_backend.planner import RacketPlanner
-from sim_backend.reach import Reach, ReachConfig
+from sim_backend.ballistics.flight import CONTACT_Z_M, BallState
+from sim_backend.ballistics.planner import RacketPlanner
+from sim_backend.skill.reach import Reach, ReachConfig
+from sim_backend.world.body_world import build_body_world
+from sim_backend.world.dimensions import GRAVITY_MPS2
+from sim_backend.world.humanoid import (
+    PlayerConfig,
+    joint_names,
+    joint_ranges_rad,
+    ready_pose,
+    ready_root_quat,
+)
+from sim_backend.world.physics import BallPhysics
 
 
 def _vacuum_landing(p, v):
@@ -147,9 +153,11 @@ def test_face_turn_turns_the_paddle_by_the_asked_rotation_with_the_wrist_alone(h
 
 
 def test_the_face_loop_turns_only_the_wrist_toward_the_face_for_the_measured_swing_and_lets_go():
-    from sim_backend.humanoid_player import BodyGroup
-    from sim_backend.reference import StrokeLibrary
-    from sim_backend.skill_player import ReachGoal, SkillController, StrokeChoice, load_controller
+    from sim_backend.players.humanoid import BodyGroup
+    from sim_backend.skill.ball_control import ReachGoal, StrokeChoice
+    from sim_backend.skill.controller import SkillController
+    from sim_backend.skill.loaders import load_controller
+    from sim_backend.skill.reference import StrokeLibrary
 
     lib = StrokeLibrary.load()
     group = BodyGroup([PlayerConfig()], [0])

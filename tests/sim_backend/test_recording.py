@@ -11,8 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from sim_backend.dimensions import BALL, GRAVITY_MPS2, TABLE
-from sim_backend.recording import (
+from sim_backend.io.recording import (
     FORMAT_VERSION,
     PlayerInfo,
     Recording,
@@ -21,6 +20,7 @@ from sim_backend.recording import (
     make_meta,
     save_recording,
 )
+from sim_backend.world.dimensions import BALL, GRAVITY_MPS2, TABLE
 
 RATE_HZ = 120.0
 T0_S = 0.25

@@ -10,13 +10,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim_backend.ball_world import BallPhysics
-from sim_backend.bundle import BundleError
-from sim_backend.humanoid import PD_GAINS, REFERENCE_HEIGHT_M, PlayerConfig, joint_names, joint_ranges_rad
-from sim_backend.motion_clip import MotionClip
-from sim_backend.reference import DEFAULT_MOTIONS, Placement, Reference, Stroke, StrokeLibrary
-from sim_backend.skill_player import choose_skill, load_controller
-from sim_backend.tracking import TrackingLaw
+from sim_backend.io.motion_clip import MotionClip
+from sim_backend.skill.ball_control import choose_skill
+from sim_backend.skill.bundle import BundleError
+from sim_backend.skill.loaders import load_controller
+from sim_backend.skill.reference import DEFAULT_MOTIONS, Placement, Reference, Stroke, StrokeLibrary
+from sim_backend.skill.tracking import TrackingLaw
+from sim_backend.world.humanoid import (
+    PD_GAINS,
+    REFERENCE_HEIGHT_M,
+    PlayerConfig,
+    joint_names,
+    joint_ranges_rad,
+)
+from sim_backend.world.physics import BallPhysics
 
 
 def _stroke(root_xy=(1.0, 0.0), contact=(1.4, -0.5, 0.95), frames=4, fps=60.0) -> Stroke:
@@ -156,8 +163,8 @@ def test_controller_bundles_are_checked(tmp_path):
 
 
 def test_the_shipped_tracker_loads_and_matches_the_player_observation():
-    from sim_backend.body_world import build_body_world
-    from sim_backend.skill_player import SkillController
+    from sim_backend.skill.controller import SkillController
+    from sim_backend.world.body_world import build_body_world
 
     policy = load_controller(None)
     assert policy.kind == "imitation"
@@ -168,9 +175,9 @@ def test_the_shipped_tracker_loads_and_matches_the_player_observation():
 
 
 def test_a_bundle_with_another_observation_is_refused_by_name(tmp_path):
-    from sim_backend.body_world import build_body_world
-    from sim_backend.bundle import Segment, Spec, save_bundle
-    from sim_backend.skill_player import SkillController
+    from sim_backend.skill.bundle import Segment, Spec, save_bundle
+    from sim_backend.skill.controller import SkillController
+    from sim_backend.world.body_world import build_body_world
 
     obs = Spec((Segment("body", 20),))
     manifest = {
@@ -189,7 +196,7 @@ def test_a_bundle_with_another_observation_is_refused_by_name(tmp_path):
 
 @pytest.mark.parametrize("config", [PlayerConfig("left"), PlayerConfig("right", 1.9)])
 def test_other_players_get_mirrored_or_scaled_strokes_whose_kinematics_agree(config):
-    from sim_backend.reference import ReferenceKinematics
+    from sim_backend.skill.reference import ReferenceKinematics
 
     right = StrokeLibrary.load()
     lib = StrokeLibrary.load(config=config)
@@ -216,8 +223,8 @@ def test_other_players_get_mirrored_or_scaled_strokes_whose_kinematics_agree(con
 def test_a_left_hander_sees_exactly_what_the_right_hander_would_in_the_mirror():
     import mujoco
 
-    from sim_backend.humanoid_player import BodyGroup
-    from sim_backend.skill_player import SkillController
+    from sim_backend.players.humanoid import BodyGroup
+    from sim_backend.skill.controller import SkillController
 
     policy = load_controller(None)
     obs = {}

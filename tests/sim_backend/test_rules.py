@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from sim_backend.rules import (
+from sim_backend.match.rules import (
     FaultReason,
     GameScore,
     MatchScore,

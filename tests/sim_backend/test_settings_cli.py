@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from sim_backend.cli import main
-from sim_backend.recording import load_recording
+from sim_backend.io.recording import load_recording
 from sim_backend.settings import MatchSettings, PlayerSpec, SettingsError, Shot, load_shots
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -6,7 +6,7 @@ from typing import Any
 
 import pytest
 
-from sim_backend.summary import format_summary, summarize, summarize_events
+from sim_backend.io.summary import format_summary, summarize, summarize_events
 from tests.sim_backend.test_recording import make_recording
 
 Z = 0.78  # ball centre height at a bounce

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from pxr import Gf, Usd, UsdGeom
 
-from sim_backend.dimensions import BALL, PADDLE
-from sim_backend.usd_export import export_usd
+from sim_backend.io.usd_export import export_usd
+from sim_backend.world.dimensions import BALL, PADDLE
 from tests.sim_backend.test_recording import (
     BODY_NAMES,
     ball_pos_at,

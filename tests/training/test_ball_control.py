@@ -37,9 +37,9 @@ def test_with_paddle_at_contact_a_ball_met_by_the_rim_scores_less_than_one_met_b
 
 
 def test_the_residual_moves_the_contact_point_turns_and_retimes_the_stroke():
-    from sim_backend.flight import BallState
-    from sim_backend.reference import StrokeLibrary, rot_z
-    from sim_backend.skill_player import RESIDUAL_SCALE, StrokeChoice, apply_residual, ball_context
+    from sim_backend.ballistics.flight import BallState
+    from sim_backend.skill.ball_control import RESIDUAL_SCALE, StrokeChoice, apply_residual, ball_context
+    from sim_backend.skill.reference import StrokeLibrary, rot_z
 
     lib = StrokeLibrary.load()
     stroke = lib.strokes["backhand_drive"][3]
@@ -85,11 +85,11 @@ def test_the_mixer_reward_is_the_papers_weights_with_the_style_term_on_touched_s
 def test_the_mixer_learns_over_the_residual_tied_to_its_tracker(tmp_path):
     import pytest
 
-    from sim_backend.ball_world import BallPhysics
-    from sim_backend.bundle import BundleError
-    from sim_backend.humanoid import PlayerConfig
-    from sim_backend.humanoid_player import BodyGroup
-    from sim_backend.skill_player import DEFAULT_BALL_CONTROL, DEFAULT_CONTROLLER, load_controller
+    from sim_backend.players.humanoid import BodyGroup
+    from sim_backend.skill.bundle import BundleError
+    from sim_backend.skill.loaders import DEFAULT_BALL_CONTROL, DEFAULT_CONTROLLER, load_controller
+    from sim_backend.world.humanoid import PlayerConfig
+    from sim_backend.world.physics import BallPhysics
     from training.__main__ import mixer
     from training.mixer import MixerConfig, MixerLearner
 
@@ -114,13 +114,13 @@ def test_a_mixer_run_is_tied_to_its_residual_on_resume_and_at_load(tmp_path):
 
     import pytest
 
-    from sim_backend.skill_player import DEFAULT_BALL_CONTROL, DEFAULT_CONTROLLER, load_mixer
+    from sim_backend.skill.loaders import DEFAULT_BALL_CONTROL, DEFAULT_CONTROLLER, load_mixer
     from training.__main__ import mixer
 
     out = tmp_path / "run"
     result = mixer(32, DEFAULT_CONTROLLER, out, 0, DEFAULT_BALL_CONTROL)  # one update of 32 balls
     bundle = result["bundle"]
-    from sim_backend.bundle import load_bundle
+    from sim_backend.skill.bundle import load_bundle
 
     manifest = load_bundle(bundle).manifest
     assert manifest["ball_control_sha256"] == hashlib.sha256(DEFAULT_BALL_CONTROL.read_bytes()).hexdigest()

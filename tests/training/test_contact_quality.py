@@ -7,13 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from sim_backend import quat
-from sim_backend.ball_world import BallPhysics
-from sim_backend.dimensions import BALL, PADDLE
-from sim_backend.flight import BallState, landing
-from sim_backend.floating_player import PaddleCommand
-from sim_backend.planner import RacketPlanner
-from sim_backend.racket import hit
+from sim_backend.ballistics.flight import BallState, landing
+from sim_backend.ballistics.planner import RacketPlanner
+from sim_backend.ballistics.racket import hit
+from sim_backend.players.floating import PaddleCommand
+from sim_backend.world import quat
+from sim_backend.world.dimensions import BALL, PADDLE
+from sim_backend.world.physics import BallPhysics
 from training.evaluation.drill import StrokeRecord, ball_on_blade
 from training.evaluation.metrics import contact_quality, lands_on_far_half, resolved_face
 
@@ -106,10 +106,11 @@ def test_contacts_are_banded_by_where_the_ball_met_the_blade():
 
 
 def test_the_drill_records_face_contacts_a_ball_radius_and_half_a_blade_off_the_blade_plane():
-    from sim_backend.humanoid import PlayerConfig
-    from sim_backend.launcher import LaunchSpec
-    from sim_backend.reference import StrokeLibrary
-    from sim_backend.skill_player import SkillController, load_controller
+    from sim_backend.ballistics.launcher import LaunchSpec
+    from sim_backend.skill.controller import SkillController
+    from sim_backend.skill.loaders import load_controller
+    from sim_backend.skill.reference import StrokeLibrary
+    from sim_backend.world.humanoid import PlayerConfig
     from training.evaluation.drill import run_drill
 
     policy, library = load_controller(None), StrokeLibrary.load()

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from sim_backend.bundle import BundleError, Segment, Spec, load_bundle
+from sim_backend.skill.bundle import BundleError, Segment, Spec, load_bundle
 from training.export import export_actor
 from training.rl.modules import ActorCritic
 from training.rl.normalizer import RunningNormalizer

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_backend.humanoid import joint_names
-from training.envs.imitation import ImitationEnv
+from sim_backend.world.humanoid import joint_names
+from training.imitation.env import ImitationEnv
 from training.motions.kinematics import make_clip, player_model
 
 
@@ -65,7 +65,7 @@ def test_falling_terminates_and_resets():
 
 
 def test_sequence_mode_chains_placed_clips_within_the_shift_and_yaw_limits():
-    from training.envs.imitation import ImitationConfig
+    from training.imitation.env import ImitationConfig
 
     clip = _arm_swing_clip(0.2)
     cfg = ImitationConfig(sequence=True, max_shift_m=0.3, max_yaw_rad=0.35, max_hold_s=0.2)
@@ -102,9 +102,9 @@ def test_footwork_mode_steps_toward_strokes_that_start_to_the_side_as_the_runtim
     would otherwise start more than 0.25 s late."""
     from pathlib import Path
 
-    from sim_backend.motion_clip import load_clip
-    from sim_backend.reference import rot_z
-    from training.envs.imitation import ImitationConfig
+    from sim_backend.io.motion_clip import load_clip
+    from sim_backend.skill.reference import rot_z
+    from training.imitation.env import ImitationConfig
 
     motions = Path(__file__).resolve().parents[2] / "presets" / "motions"
     names = ["forehand_push_00", "backhand_push_00", "shuffle_left", "shuffle_right"]

@@ -5,11 +5,11 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from sim_backend.bundle import Segment, Spec, load_bundle
+from sim_backend.skill.bundle import Segment, Spec, load_bundle
 from tests.training.test_imitation_env import _arm_swing_clip
 from training.__main__ import _with_latent
-from training.envs.imitation import ACTION_SPEC, OBS_SPEC
 from training.export import export_actor
+from training.imitation.env import ACTION_SPEC, OBS_SPEC
 from training.imitation.learner import ImitationLearner, ImitationLearnerConfig
 from training.rl.config import PPOConfig
 
@@ -79,7 +79,7 @@ def _bundle_of(learner, path, latent):
 def test_a_new_run_starts_from_a_bundle_and_acts_as_the_bundle_does(tmp_path):
     import pytest
 
-    from sim_backend.bundle import BundleError
+    from sim_backend.skill.bundle import BundleError
 
     clips = [_arm_swing_clip(0.3), _arm_swing_clip(0.5)]
     cfg = ImitationLearnerConfig(n_envs=8, total_samples=64, latent_size=4, style_hidden=(32,), ppo=SMALL)

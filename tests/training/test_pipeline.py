@@ -5,8 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from sim_backend.bundle import load_bundle
-from sim_backend.skill_player import load_ball_control, load_mixer
+from sim_backend.skill.bundle import load_bundle
+from sim_backend.skill.loaders import load_ball_control, load_mixer
 from training.pipeline import skill_level
 
 

@@ -1,13 +1,13 @@
 """The skill level's drill: a launcher feeds balls to one humanoid until it fails to return one.
 
-One episode: the humanoid starts in its ready stance; a ball is launched at it (sim_backend.launcher,
+One episode: the humanoid starts in its ready stance; a ball is launched at it (sim_backend.ballistics.launcher,
 from the training or the hard distribution) with a skill command and a landing target on the far
 half; the humanoid's controller plays a stroke. A good return touches the paddle and then lands on
 the far half; then the next ball comes (the body keeps its state). The first ball not returned
 well ends the episode; "Avg hits" is the mean count of good returns per episode, capped at
 `max_hits`. Each stroke is recorded for the style and skill metrics (training.evaluation.metrics).
 
-The loop is the same as a match's (sim_backend.match): the 1.2 kHz ball world with the paddle taken
+The loop is the same as a match's (sim_backend.match.loop): the 1.2 kHz ball world with the paddle taken
 from the hand at every 240 Hz body step, and the controller's PD targets at 30 Hz.
 """
 
@@ -19,14 +19,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_backend import quat
-from sim_backend.ball_world import SURFACE_FLOOR, SURFACE_TABLE, BallPhysics, BallWorld
-from sim_backend.dimensions import TABLE
-from sim_backend.flight import BallState
-from sim_backend.humanoid import PlayerConfig
-from sim_backend.humanoid_player import BodyGroup
-from sim_backend.launcher import BallLauncher, LaunchSpec
-from sim_backend.skills import SKILLS
+from sim_backend.ballistics.flight import BallState
+from sim_backend.ballistics.launcher import BallLauncher, LaunchSpec
+from sim_backend.players.humanoid import BodyGroup
+from sim_backend.skill.catalog import SKILLS
+from sim_backend.world import quat
+from sim_backend.world.ball_world import SURFACE_FLOOR, SURFACE_TABLE, BallWorld
+from sim_backend.world.dimensions import TABLE
+from sim_backend.world.humanoid import PlayerConfig
+from sim_backend.world.physics import BallPhysics
 
 FALL_HEIGHT_M = 0.55
 MAX_BALL_S = 3.0

@@ -18,7 +18,7 @@
 - Contact quality (`contact_quality`, not one of the paper's metrics): where on the blade the touched
   balls met the paddle, and how far the face was from the one that would have sent each ball to its
   target at the racket velocity the body had (the impact model and flight predictor of
-  sim_backend.racket and sim_backend.flight), with the returns a re-solved face would have made.
+  sim_backend.ballistics.racket and sim_backend.ballistics.flight), with the returns a re-solved face would have made.
 """
 
 from __future__ import annotations
@@ -28,13 +28,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from sim_backend.ball_world import BallPhysics
-from sim_backend.dimensions import PADDLE
-from sim_backend.flight import BallState, landing, on_table
-from sim_backend.motion_clip import MotionClip, paddle_normal
-from sim_backend.planner import RacketPlanner
-from sim_backend.racket import hit as racket_hit
-from sim_backend.skills import SKILLS
+from sim_backend.ballistics.flight import BallState, landing, on_table
+from sim_backend.ballistics.planner import RacketPlanner
+from sim_backend.ballistics.racket import hit as racket_hit
+from sim_backend.io.motion_clip import MotionClip, paddle_normal
+from sim_backend.skill.catalog import SKILLS
+from sim_backend.world.dimensions import PADDLE
+from sim_backend.world.physics import BallPhysics
 from training.evaluation.drill import DrillResult, StrokeRecord
 from training.motions.classifier import NearestCentroid, contact_features
 

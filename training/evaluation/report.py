@@ -1,7 +1,7 @@
 """`python -m training evaluate-skills`: the drill on two ball distributions, the metrics, the report.
 
 Writes docs/results/skills.json and docs/results/skills.md (atomically): for each evaluated
-controller, Table 1's metrics on balls from the training distribution (sim_backend.launcher's
+controller, Table 1's metrics on balls from the training distribution (sim_backend.ballistics.launcher's
 LaunchSpec) and the hard one (HARD_LAUNCH), with the ball count behind every figure, and the
 tracking precision of the imitation policy (paddle error at each clip's contact frame).
 """
@@ -15,15 +15,15 @@ from pathlib import Path
 
 import numpy as np
 
-from sim_backend.atomic import atomic_write
-from sim_backend.bundle import Policy
-from sim_backend.dimensions import PADDLE
-from sim_backend.humanoid import PlayerConfig
-from sim_backend.launcher import HARD_LAUNCH, LaunchSpec
-from sim_backend.motion_clip import MotionClip
-from sim_backend.reference import Placement, Reference, StrokeLibrary
-from sim_backend.skill_player import SkillController
-from sim_backend.skills import SKILLS
+from sim_backend.ballistics.launcher import HARD_LAUNCH, LaunchSpec
+from sim_backend.io.atomic import atomic_write
+from sim_backend.io.motion_clip import MotionClip
+from sim_backend.skill.bundle import Policy
+from sim_backend.skill.catalog import SKILLS
+from sim_backend.skill.controller import SkillController
+from sim_backend.skill.reference import Placement, Reference, StrokeLibrary
+from sim_backend.world.dimensions import PADDLE
+from sim_backend.world.humanoid import PlayerConfig
 from training.evaluation.drill import run_drill
 from training.evaluation.metrics import CENTRED_M, TestDiscriminators, summarize
 
@@ -46,11 +46,11 @@ PAPER = {
 
 def contact_precision(policy: Policy, clips: list[MotionClip]) -> dict[str, dict[str, float]]:
     """Per skill: median paddle position (m) and velocity (m/s) error at the contact frame, each clip
-    tracked from its first frame with the policy's own law (training/envs/imitation.py), and the share
+    tracked from its first frame with the policy's own law (training/imitation/env.py), and the share
     of clips tracked to the contact without a fall."""
     import mujoco
 
-    from training.envs.imitation import ImitationConfig, ImitationEnv
+    from training.imitation.env import ImitationConfig, ImitationEnv
 
     strokes = [c for c in clips if c.contact_frame >= 0]
     n = len(strokes)
@@ -146,7 +146,7 @@ def evaluate_controller(
     disc: TestDiscriminators | None = None,
 ) -> dict:
     """One row of the report: the drill on both distributions with this controller set-up (see
-    sim_backend.skill_player.SkillController for `skills`, `transition` and `mixer`); `disc`: the test
+    sim_backend.skill.controller.SkillController for `skills`, `transition` and `mixer`); `disc`: the test
     discriminators of `clips`, fitted here when not given."""
     disc = disc or TestDiscriminators(clips)
     logged = _Logged(mixer) if mixer is not None else None
@@ -184,7 +184,7 @@ def evaluate_controller(
 def blend_figure(actions: list[list[float]], path: Path, title: str = "") -> Path:
     """The paper's Figure 8: the mixer's mean blend weight phi (1 = universal) per joint group from 0.4 s
     before the planned contact to 0.2 s after, over the balls it decided."""
-    from sim_backend.skill_player import MIXER_GROUPS, blend_weights
+    from sim_backend.skill.mixer import MIXER_GROUPS, blend_weights
     from training.plots import plt, save_png  # (pyplot on the Agg backend)
 
     t = np.linspace(-0.4, 0.2, 61)
@@ -238,7 +238,7 @@ def write_report(results: list[dict], out_dir: Path, notes: str = "") -> tuple[P
         "# Skill level: evaluation",
         "",
         "Made by `python -m training evaluate-skills` (training/evaluation/). Metrics as defined in",
-        "training/evaluation/metrics.py; in brackets, the hard balls (sim_backend.launcher.HARD_LAUNCH).",
+        "training/evaluation/metrics.py; in brackets, the hard balls (sim_backend.ballistics.launcher.HARD_LAUNCH).",
         "",
         "| controller | balls | Avg hits | Avg landing error m | Skill accuracy | Discriminator score | Diversity score | paddle contacts | good returns |",
         "|---|---|---|---|---|---|---|---|---|",

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
-from sim_backend.atomic import atomic_write
-from sim_backend.preview import render_frames
-from sim_backend.recording import Recording
+from sim_backend.io.atomic import atomic_write
+from sim_backend.io.preview import render_frames
+from sim_backend.io.recording import Recording
 
 OFFSETS_S = (-0.45, -0.25, -0.1, 0.0, 0.15)
 

@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_backend.ball_world import quat_to_mat
-from sim_backend.envs.observations import heading_rotation, yaw_of
-from sim_backend.humanoid import BODY_NAMES
-from sim_backend.motion_clip import MotionClip
+from sim_backend.io.motion_clip import MotionClip
+from sim_backend.skill.observations import heading_rotation, yaw_of
+from sim_backend.world.ball_world import quat_to_mat
+from sim_backend.world.humanoid import BODY_NAMES
 
 KEY_BODIES = ("head", "right_hand", "left_hand", "right_foot", "left_foot")
 FRAME_SIZE = 1 + 6 + 3 + 3 + 31 + 31 + 3 * len(KEY_BODIES)

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from sim_backend.bundle import BundleError, load_bundle
-from sim_backend.motion_clip import MotionClip
-from training.envs.imitation import ImitationConfig, ImitationEnv
+from sim_backend.io.motion_clip import MotionClip
+from sim_backend.skill.bundle import BundleError, load_bundle
+from training.imitation.env import ImitationConfig, ImitationEnv
 from training.imitation.features import FRAME_SIZE, ReferenceTransitions
 from training.rl.checkpoint import load_checkpoint, save_checkpoint
 from training.rl.config import PPOConfig

@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_backend.humanoid import ready_pose
+from sim_backend.world.humanoid import ready_pose
 from training.motions.curves import keyframes, minimum_jerk, quat_multiply
 from training.motions.kinematics import PlayerModel
 from training.motions.plan import FPS, MotionPlan, ready_frame

@@ -8,9 +8,9 @@ from functools import cache
 import mujoco
 import numpy as np
 
-from sim_backend.body_world import BodyWorld, PlayerIndex, build_body_world, stance_x_m
-from sim_backend.humanoid import BODY_NAMES, PlayerConfig, joint_names
-from sim_backend.motion_clip import FOOTWORK, FORMAT_VERSION, MotionClip, contact_summary
+from sim_backend.io.motion_clip import FOOTWORK, FORMAT_VERSION, MotionClip, contact_summary
+from sim_backend.world.body_world import BodyWorld, PlayerIndex, build_body_world, stance_x_m
+from sim_backend.world.humanoid import BODY_NAMES, PlayerConfig, joint_names
 
 
 @dataclass(frozen=True, eq=False)

@@ -9,8 +9,8 @@ from functools import cache
 import mujoco
 import numpy as np
 
-from sim_backend.humanoid import BODY_NAMES, joint_ranges_rad
-from sim_backend.motion_clip import ROOT_QPOS, MotionClip
+from sim_backend.io.motion_clip import ROOT_QPOS, MotionClip
+from sim_backend.world.humanoid import BODY_NAMES, joint_ranges_rad
 from training.motions.kinematics import PlayerModel, player_model
 
 # Paddle speed at contact per skill (m/s), from the issue: pushes short and slow, drives long, the

@@ -9,10 +9,10 @@ import mujoco
 import numpy as np
 
 import sim_backend  # noqa: F401  (chooses MUJOCO_GL=egl on a headless machine before mujoco renders)
-from sim_backend.arena import add_arena
-from sim_backend.atomic import atomic_write
-from sim_backend.humanoid import ROOT_JOINT, add_humanoid
-from sim_backend.motion_clip import MotionClip
+from sim_backend.io.atomic import atomic_write
+from sim_backend.io.motion_clip import MotionClip
+from sim_backend.world.arena import add_arena
+from sim_backend.world.humanoid import ROOT_JOINT, add_humanoid
 
 # Three views of player 0 (pelvis near x = -1.82 m, facing +x): from its forehand side, from the
 # front across the table, and from behind.

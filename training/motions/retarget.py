@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sim_backend.humanoid import BODY_NAMES, ready_pose
-from sim_backend.motion_clip import FOOTWORK, LABELS, ROOT_QPOS, MotionClip
+from sim_backend.io.motion_clip import FOOTWORK, LABELS, ROOT_QPOS, MotionClip
+from sim_backend.world.humanoid import BODY_NAMES, ready_pose
 from training.motions.bvh import BvhClip, BvhError
 from training.motions.curves import frame_quat
 from training.motions.ik import FrameTarget, solve_clip_ik

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from sim_backend.humanoid import joint_names, ready_pose
+from sim_backend.world.humanoid import joint_names, ready_pose
 from training.motions.curves import (
     frame_quat,
     hermite,

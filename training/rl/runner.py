@@ -1,6 +1,6 @@
 """The on-policy runner: collect rollouts from a batched env, update with PPO, log, checkpoint, resume.
 
-The env contract is sim_backend.envs.VecEnv (obs (n, obs), reward (n,), done (n,)). A run directory
+The env contract is training.envs.VecEnv (obs (n, obs), reward (n,), done (n,)). A run directory
 holds `checkpoint.pt` (written atomically every few updates; a run started on a directory that has
 one resumes from it) and `metrics.jsonl` (one line per update: samples, wall-clock, rewards, losses).
 """

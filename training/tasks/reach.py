@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_backend.bundle import Segment, Spec
-from sim_backend.dimensions import TABLE
-from sim_backend.envs import DrillConfig, DrillEnv, SideSpec, StepResult, VecEnv
+from sim_backend.skill.bundle import Segment, Spec
+from sim_backend.world.dimensions import TABLE
+from training.envs import DrillConfig, DrillEnv, SideSpec, StepResult, VecEnv
 
 READY = np.array([-(TABLE.half_length_m + 0.35), 0.0, TABLE.surface_z_m + 0.22])
 FACE_FORWARD = np.array([0.7071067811865476, 0.0, 0.7071067811865476, 0.0])  # paddle z along +x

@@ -10,9 +10,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim_backend.body_world import build_body_world
-from sim_backend.humanoid import BODY_NAMES, PlayerConfig
-from sim_backend.motion_clip import load_clip
+from sim_backend.io.motion_clip import load_clip
+from sim_backend.world.body_world import build_body_world
+from sim_backend.world.humanoid import BODY_NAMES, PlayerConfig
 from training.motions.__main__ import main
 from training.motions.bvh import BvhError, load_bvh, parse_bvh
 from training.motions.retarget import BoneMap, retarget

@@ -184,8 +184,8 @@ def test_no_self_penetration(library):
     """MuJoCo's own collision detector on the body world, with the paddle's blade made solid."""
     import mujoco
 
-    from sim_backend.body_world import build_body_world
-    from sim_backend.humanoid import PlayerConfig
+    from sim_backend.world.body_world import build_body_world
+    from sim_backend.world.humanoid import PlayerConfig
 
     model = build_body_world([PlayerConfig()]).model
     blade = model.geom("p0_blade").id

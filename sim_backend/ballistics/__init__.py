@@ -1,0 +1,1 @@
+"""Ball flight prediction, the racket impact and its inverse, the analytic racket planner, the launcher."""

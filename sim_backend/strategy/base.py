@@ -1,0 +1,106 @@
+"""What a strategy is: given the situation when the ball starts toward a player, that player's next shot."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from sim_backend.ballistics.flight import BallState
+from sim_backend.skill.catalog import check_skill
+from sim_backend.world.dimensions import TABLE
+
+
+class ShotError(ValueError):
+    """An invalid shot; the message names the field."""
+
+
+@dataclass(frozen=True)
+class Shot:
+    """One directed shot: which player plays it (None: whoever's turn), the skill and the landing target."""
+
+    skill: str
+    target_xy: tuple[float, float]
+    player: int | None = None
+
+    def problem(self, where: str) -> str | None:
+        """What is wrong with this shot (the message names `where`'s field), or None."""
+        try:
+            check_skill(self.skill)
+        except ValueError as e:
+            return f"{where}.skill: {e}"
+        if self.player not in (None, 0, 1):
+            return f"{where}.player must be 0, 1 or null, got {self.player!r}"
+        x, y = self.target_xy
+        if not (math.isfinite(x) and math.isfinite(y)):
+            return f"{where}.target must be finite, got {list(self.target_xy)}"
+        if not (abs(x) <= TABLE.half_length_m and abs(y) <= TABLE.half_width_m) or abs(x) < 0.05:
+            return (
+                f"{where}.target {list(self.target_xy)} is off the table: |x| must be in [0.05, "
+                f"{TABLE.half_length_m}] and |y| at most {TABLE.half_width_m} m"
+            )
+        if self.player is not None and (x < 0) == (self.player == 0):
+            return f"{where}.target {list(self.target_xy)} is on player {self.player}'s own half"
+        return None
+
+
+@dataclass(frozen=True)
+class Situation:
+    """What a strategy sees when the ball starts toward `player`: the ball as it comes (None before a
+    serve's toss), who plays (`kind` "floating" or "humanoid", and `handedness`), and whether the rally
+    is played to keep it going (cooperative) or to win the point."""
+
+    player: int
+    ball: BallState | None
+    kind: str
+    handedness: str
+    cooperative: bool
+
+
+class Strategy(Protocol):
+    """A player's shot chooser. `next_shot` is asked once per incoming ball; `played` says the shot it
+    returned was struck; `new_point` that a point is over (a shot handed out but never struck may be
+    offered again)."""
+
+    def next_shot(self, situation: Situation) -> Shot: ...
+    def played(self) -> None: ...
+    def new_point(self) -> None: ...
+
+
+@dataclass
+class MatchContext:
+    """What a strategy may be built from: the match's directed shots (one `ShotList` for both players),
+    its random stream (shared with the match loop, so that a strategy's draws keep their place in it)."""
+
+    shots: ShotListQueue
+    rng: np.random.Generator
+
+
+class ShotListQueue:
+    """A match's directed shots in order, shared by both players: each shot goes to its player (or to
+    whoever's turn it is), once; a shot handed out but never struck goes back in line for the next point."""
+
+    def __init__(self, shots: tuple[Shot, ...]) -> None:
+        self.queue = list(enumerate(shots))  # (place in the list, shot) not yet played
+        self.unplayed: dict[int, tuple[int, Shot]] = {}  # handed out, not yet struck, by player
+
+    def take(self, player: int) -> Shot | None:
+        """The next listed shot for `player`, its target on the opponent's half; None when none is left."""
+        for i, (place, shot) in enumerate(self.queue):
+            if shot.player in (None, player):
+                target = shot.target_xy
+                if shot.player is None and (target[0] < 0) == (player == 0):
+                    target = (-target[0], -target[1])  # "whoever's turn": mirror onto the opponent's half
+                del self.queue[i]
+                self.unplayed[player] = (place, shot)
+                return Shot(shot.skill, target, player)
+        return None
+
+    def played(self, player: int) -> None:
+        self.unplayed.pop(player, None)
+
+    def new_point(self) -> None:
+        self.queue = sorted([*self.unplayed.values(), *self.queue], key=lambda item: item[0])
+        self.unplayed.clear()
