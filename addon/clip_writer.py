@@ -2,50 +2,40 @@
 
 Forward kinematics runs on sim_backend's humanoid with MuJoCo, so with a window this file runs as a
 child process of Blender's Python (`python clip_writer.py request.json`, as worker.py does); under
-`blender -b` it may run in-process. The archive follows the format of training/motions/clip.py
-(fields, dtypes, meta keys, the contact summary); training/ itself is not shipped in the extension.
+`blender -b` it may run in-process. The archive's constants and writer are sim_backend.skill.clip_format's
+(fields, dtypes, meta keys, the contact summary), the same as the motion library's.
 """
 
 from __future__ import annotations
 
-import io
 import json
 import subprocess
 import sys
-import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-FORMAT_VERSION = 1
-MIN_FPS = 60.0
-FOOTWORK = (
-    "ready",
-    "split_step",
-    "shuffle_left",
-    "shuffle_right",
-    "crossover_left",
-    "crossover_right",
-    "recovery",
+try:  # a module of the add-on: its own copy of sim_backend
+    from .backend import ensure_sim_backend
+
+    ensure_sim_backend()
+except ImportError:  # run as a child script (`python clip_writer.py job`): sim_backend is on the path
+    pass
+
+# The clip format and the paddle's face normal, shared with the backend (numpy only, no MuJoCo).
+from sim_backend.skill.clip_format import (  # noqa: E402
+    FLOAT32_ARRAYS,
+    FOOTWORK,
+    FORMAT_VERSION,
+    MIN_FPS,
+    paddle_normal,
+    write_archive,
 )
-_FLOAT32 = ("body_pos", "paddle_pos", "paddle_quat", "paddle_vel")
-_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
 # A foot is planted while it is within this of its lowest height in the clip and nearly still.
 PLANTED_HEIGHT_M = 0.01
 PLANTED_SPEED_MPS = 0.3
-
-
-def _npy(a: np.ndarray) -> bytes:
-    buf = io.BytesIO()
-    np.lib.format.write_array(buf, np.asarray(a), allow_pickle=False)
-    return buf.getvalue()
-
-
-def paddle_normal(quat_wxyz: np.ndarray) -> np.ndarray:
-    """The forehand-face normal (paddle +z) of (w, x, y, z) quaternions."""
-    w, x, y, z = np.moveaxis(np.asarray(quat_wxyz, dtype=float), -1, 0)
-    return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
 
 
 def forward_kinematics(config, qpos: np.ndarray) -> dict[str, np.ndarray]:
@@ -152,21 +142,17 @@ def build_clip(request: dict[str, Any], qpos: np.ndarray) -> tuple[dict[str, np.
         "contact_frame": np.int64(contact),
         "meta": np.str_(json.dumps(meta, sort_keys=True)),
     }
-    return {k: (np.asarray(v, dtype=np.float32) if k in _FLOAT32 else v) for k, v in fields.items()}, notes
+    return {
+        k: (np.asarray(v, dtype=np.float32) if k in FLOAT32_ARRAYS else v) for k, v in fields.items()
+    }, notes
 
 
 def write_clip(request: dict[str, Any], qpos: np.ndarray, out: str | Path) -> list[str]:
     """Build the clip and write it atomically (a deflated .npz like the library's); returns the notes."""
-    from sim_backend.io.atomic import atomic_write
-
     fields, notes = build_clip(request, qpos)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_write(out, suffix=".npz") as tmp, zipfile.ZipFile(tmp, "w") as zf:
-        for name, value in fields.items():
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            zf.writestr(info, _npy(value))
+    write_archive(out, fields)
     return notes
 
 

@@ -16,23 +16,20 @@ from bpy.props import (
     StringProperty,
 )
 
-SKILLS = (
-    ("forehand_drive", "Forehand drive", "A long topspin stroke on the forehand side"),
-    ("forehand_push", "Forehand push", "A short, slow return with an open face"),
-    ("forehand_smash", "Forehand smash", "A high contact with the largest swing"),
-    ("backhand_drive", "Backhand drive", "A drive played in front of the body"),
-    ("backhand_push", "Backhand push", "A short backhand return"),
-)
+from .backend import ensure_sim_backend
+
+ensure_sim_backend()
+# The skill table and the strategies are the backend's (numpy only: no MuJoCo in Blender's process).
+from sim_backend.skill.catalog import SKILL_LABELS  # noqa: E402
+from sim_backend.strategy.registry import STRATEGIES as BACKEND_STRATEGIES  # noqa: E402
+
+SKILLS = tuple((name, label, description) for name, (label, description) in SKILL_LABELS.items())
 FACINGS = {"+X": (1.0, 0.0, 0.0), "-X": (-1.0, 0.0, 0.0), "+Y": (0.0, 1.0, 0.0), "-Y": (0.0, -1.0, 0.0)}
 
 
-STRATEGIES = (
-    ("shots", "Shot list", "Play this player's directed shots in order, then choose targets at random"),
-    (
-        "random",
-        "Random",
-        "Aim every return at a random point of the opponent's half (the shot list is ignored)",
-    ),
+# The menu: every strategy the backend has, then the learned ones still to come (drawn greyed out and
+# refused by Simulate until they ship).
+LEARNED_STRATEGIES = (
     (
         "competitive",
         "Learned competitive",
@@ -44,7 +41,11 @@ STRATEGIES = (
         "Not available yet: arrives with the strategy controllers (a learned policy that keeps rallies going)",
     ),
 )
-AVAILABLE_STRATEGIES = ("shots", "random")
+AVAILABLE_STRATEGIES = tuple(BACKEND_STRATEGIES)
+STRATEGIES = (
+    *((info.name, info.label, info.description) for info in BACKEND_STRATEGIES.values()),
+    *(item for item in LEARNED_STRATEGIES if item[0] not in BACKEND_STRATEGIES),
+)
 FRAME_RATES = (
     ("SCENE", "Scene's", "Keep the scene's own frame rate"),
     *(
@@ -408,6 +409,7 @@ def settings_request(settings: TTS_Settings) -> dict:
                 "normal_noise_rad": round(p.normal_noise_rad, 6),
                 "speed_noise": round(p.speed_noise, 6),
                 "controller": player_controller(i, p),
+                "strategy": p.strategy,
             }
             for i, p in enumerate((settings.player_0, settings.player_1))
         ],

@@ -37,6 +37,7 @@ def match_settings(request: dict[str, Any]):
             normal_noise_rad=float(p.get("normal_noise_rad", PlayerSpec.normal_noise_rad)),
             speed_noise=float(p.get("speed_noise", PlayerSpec.speed_noise)),
             controller=str(p.get("controller", "")),
+            strategy=str(p.get("strategy", PlayerSpec.strategy)),
         )
         for p in request["players"]
     )

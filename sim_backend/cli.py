@@ -10,6 +10,7 @@ from pathlib import Path
 
 from sim_backend.io.recording import RecordingError, load_recording, save_recording
 from sim_backend.settings import DEFAULT_TOSS_HEIGHT_M, MatchSettings, PlayerSpec, SettingsError, load_shots
+from sim_backend.strategy.registry import DEFAULT_STRATEGY, STRATEGIES
 
 
 class ProgressBar:
@@ -44,17 +45,24 @@ class ProgressBar:
             sys.stderr.write(f"{self.label}: {text} in {time.monotonic() - self.start:.1f} s\n")
 
 
-def _players(text: str, controller: str = "") -> tuple[PlayerSpec, PlayerSpec]:
-    kinds = [k.strip() for k in text.split(",")]
-    if len(kinds) != 2:
-        raise SettingsError(
-            f"--players needs two kinds separated by a comma (e.g. floating,floating), got {text!r}"
-        )
-    return PlayerSpec(kind=kinds[0], controller=controller), PlayerSpec(kind=kinds[1], controller=controller)
+def _pair(text: str, option: str, example: str) -> list[str]:
+    items = [k.strip() for k in text.split(",")]
+    if len(items) != 2:
+        raise SettingsError(f"{option} needs two names separated by a comma (e.g. {example}), got {text!r}")
+    return items
+
+
+def _players(text: str, controller: str = "", strategies: str | None = None) -> tuple[PlayerSpec, PlayerSpec]:
+    kinds = _pair(text, "--players", "floating,floating")
+    chosen = _pair(strategies, "--strategies", "shots,random") if strategies else [DEFAULT_STRATEGY] * 2
+    return tuple(
+        PlayerSpec(kind=kind, controller=controller, strategy=strategy)
+        for kind, strategy in zip(kinds, chosen, strict=True)
+    )
 
 
 def _settings(args: argparse.Namespace) -> MatchSettings:
-    players = _players(args.players, getattr(args, "controller", "") or "")
+    players = _players(args.players, getattr(args, "controller", "") or "", getattr(args, "strategies", None))
     for i, p in enumerate(players):
         p.validate(f"--players[{i}]")
     shots = load_shots(args.shots) if args.shots else ()
@@ -166,6 +174,11 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--seed", type=int, default=0)
     sim.add_argument("--players", default="floating,floating", help="two player kinds: floating or humanoid")
     sim.add_argument("--shots", help="JSON shot list: skill and target per shot")
+    sim.add_argument(
+        "--strategies",
+        help=f"each player's strategy, comma-separated (default {DEFAULT_STRATEGY},{DEFAULT_STRATEGY}); "
+        f"known: {', '.join(STRATEGIES)}",
+    )
     sim.add_argument(
         "--serve-depth", type=float, help="serves land this far from the net (m); default random"
     )

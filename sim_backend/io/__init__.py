@@ -1,1 +1,1 @@
-"""Files: recordings, motion clips and their format, USD export, previews, match summaries, atomic writes."""
+"""Files: recordings, USD export, contact-sheet previews, match summaries, atomic writes."""

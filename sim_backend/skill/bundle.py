@@ -4,8 +4,9 @@ A bundle is one `.npz` holding a JSON `manifest` (format version, kind, skill, o
 specs, control rate, network layout, provenance), the observation normaliser (`obs_mean`, `obs_std`,
 `obs_clip`) and the MLP's layers (`w{i}` (out, in), `b{i}` (out,), float16 or float32). The policy
 is deterministic at run time: normalise, clip, the MLP with its hidden activation, then the output
-transform (none, tanh, or unit-sphere normalisation for latents). Loading checks everything and names
-what is wrong; `Policy.check_observation` refuses a player whose observation layout differs.
+transform (none, tanh, or unit-sphere normalisation for latents). A bundle records the skill table it
+was made with (`manifest["skills"]`; bundles from before that record are taken as made with today's).
+Loading checks everything and names what is wrong; `Policy.check_observation` refuses a player whose observation layout differs.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from sim_backend.io.atomic import atomic_write
+from sim_backend.skill.catalog import SKILLS
 
 BUNDLE_VERSION = 1
 KINDS = ("imitation", "ball_control", "mixer", "strategy", "test")
@@ -191,7 +193,8 @@ def save_bundle(
     dtype: type = np.float16,
 ) -> Path:
     """Validate and write a bundle atomically; weights are stored as `dtype` (float16 keeps presets small)."""
-    manifest = {**manifest, "format_version": BUNDLE_VERSION}
+    # The skill table the bundle was made with: its one-hot segments follow that order.
+    manifest = {"skills": list(SKILLS), **manifest, "format_version": BUNDLE_VERSION}
     stored_w = [np.asarray(w, dtype) for w in weights]
     stored_b = [np.asarray(b, dtype) for b in biases]
     Policy(manifest, obs_mean, obs_std, obs_clip, stored_w, stored_b)  # validates
@@ -238,6 +241,12 @@ def load_bundle(path: str | os.PathLike[str], skill: str | None = None) -> Polic
         raise
     except (zipfile.BadZipFile, OSError, ValueError, KeyError, json.JSONDecodeError) as e:
         raise BundleError(f"{path}: not a readable bundle ({e})") from e
+    recorded = manifest.get("skills")
+    if recorded is not None and list(recorded) != list(SKILLS):
+        raise BundleError(
+            f"{path}: made for the skills {', '.join(map(str, recorded))}; this sim_backend plays "
+            f"{', '.join(SKILLS)} (a skill one-hot means another skill in each): retrain or re-export it"
+        )
     if skill is not None and policy.skill != skill:
         raise BundleError(f"{path}: bundle is for skill {policy.skill!r}, not {skill!r}")
     return policy

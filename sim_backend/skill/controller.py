@@ -39,6 +39,7 @@ from sim_backend.skill.mixer import (
     mixer_context,
     mixer_groups,
 )
+from sim_backend.skill.observations import mirror_state
 from sim_backend.skill.reach import Reach, ReachConfig
 from sim_backend.skill.reference import (
     TRACKER_OBS,
@@ -385,7 +386,7 @@ class SkillController:
             np.asarray(paddle.vel, float)[None], ref_q[None].copy(),
         ]  # fmt: skip
         if self.mirror is not None:
-            state = _mirror_state(state, *self.mirror[0])
+            state = mirror_state(state, *self.mirror[0])
         obs = tracker_observation(*state, np.array([phase]))
         return np.concatenate([obs[0], self.latent]), ref_q, ref_v
 
@@ -480,28 +481,3 @@ class SkillController:
         self.last_ref_hinges = np.asarray(sent, float).copy()
         data.ctrl[self.p.actuator_ids] = ctrl
         return True
-
-
-def _mirror_state(state: list[np.ndarray], perm: np.ndarray, sign: np.ndarray) -> list[np.ndarray]:
-    """Reflect a player's state and reference in the x-z plane; hinges through `a' = sign * a[perm]`."""
-    root_q, root_v, hinges, hinge_v, paddle_pos, paddle_quat, paddle_vel, ref_q = (a.copy() for a in state)
-    m = np.array([1.0, -1.0, 1.0])
-    for q in (root_q, ref_q):
-        q[:, 1] *= -1.0
-        q[:, 4] *= -1.0  # (w, x, y, z) -> (w, -x, y, -z)
-        q[:, 6] *= -1.0
-    ref_q[:, 7:] = sign * ref_q[:, 7:][:, perm]
-    root_v[:, 0:3] *= m
-    root_v[:, 3:6] *= -m  # the local angular velocity is a pseudovector: (-wx, wy, -wz)
-    paddle_quat[:, 1] *= -1.0
-    paddle_quat[:, 3] *= -1.0
-    return [
-        root_q,
-        root_v,
-        sign * hinges[:, perm],
-        sign * hinge_v[:, perm],
-        paddle_pos * m,
-        paddle_quat,
-        paddle_vel * m,
-        ref_q,
-    ]

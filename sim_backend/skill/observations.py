@@ -101,3 +101,28 @@ def target_part(heading: np.ndarray, ball_pos: np.ndarray, target_xy: np.ndarray
         [target_xy, np.full((len(target_xy), 1), TABLE.surface_z_m + BALL.radius_m)], axis=-1
     )
     return _apply(heading, ball_pos - target)
+
+
+def mirror_state(state: list[np.ndarray], perm: np.ndarray, sign: np.ndarray) -> list[np.ndarray]:
+    """Reflect a player's state and reference in the x-z plane; hinges through `a' = sign * a[perm]`."""
+    root_q, root_v, hinges, hinge_v, paddle_pos, paddle_quat, paddle_vel, ref_q = (a.copy() for a in state)
+    m = np.array([1.0, -1.0, 1.0])
+    for q in (root_q, ref_q):
+        q[:, 1] *= -1.0
+        q[:, 4] *= -1.0  # (w, x, y, z) -> (w, -x, y, -z)
+        q[:, 6] *= -1.0
+    ref_q[:, 7:] = sign * ref_q[:, 7:][:, perm]
+    root_v[:, 0:3] *= m
+    root_v[:, 3:6] *= -m  # the local angular velocity is a pseudovector: (-wx, wy, -wz)
+    paddle_quat[:, 1] *= -1.0
+    paddle_quat[:, 3] *= -1.0
+    return [
+        root_q,
+        root_v,
+        sign * hinges[:, perm],
+        sign * hinge_v[:, perm],
+        paddle_pos * m,
+        paddle_quat,
+        paddle_vel * m,
+        ref_q,
+    ]

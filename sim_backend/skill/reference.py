@@ -16,10 +16,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from sim_backend.io.motion_clip import MotionClip, load_clip, paddle_normal
 from sim_backend.skill import observations as obs_lib
 from sim_backend.skill.bundle import BundleError, Segment, Spec
 from sim_backend.skill.catalog import SKILLS
+from sim_backend.skill.clip_format import paddle_normal
+from sim_backend.skill.motion_clip import MotionClip, load_clip
 from sim_backend.world.body_world import build_body_world
 from sim_backend.world.humanoid import NUM_ACTUATED_DOF, PlayerConfig, mirror_action_map
 

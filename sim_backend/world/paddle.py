@@ -8,7 +8,6 @@ Paddle frame (a contract: recordings, the planner and the add-on use it):
 from __future__ import annotations
 
 import mujoco
-import numpy as np
 
 from sim_backend.world.dimensions import PADDLE, PaddleDims
 
@@ -71,9 +70,3 @@ def add_paddle(
     )
     site = frame.add_site(name=f"{prefix}paddle", size=[0.01, 0.01, 0.01])
     return site
-
-
-def paddle_normal(quat_wxyz: np.ndarray) -> np.ndarray:
-    """World forehand-face normal(s) (local +z) of paddle orientation(s) (..., 4) in (w, x, y, z)."""
-    w, x, y, z = np.moveaxis(np.asarray(quat_wxyz, dtype=float), -1, 0)
-    return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)

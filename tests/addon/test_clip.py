@@ -2,7 +2,7 @@
 
 The clip round trip is checked against the recording: baking a recording onto a rig and exporting
 the rig's action must give back the recorded joint angles, root and body positions. The clip is then
-loaded by the motion library's own reader (sim_backend.io.motion_clip.load_clip, under the main .venv).
+loaded by the motion library's own reader (sim_backend.skill.motion_clip.load_clip, under the main .venv).
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ def _bake(scene, path: Path) -> None:
 
 def _load_with_the_library(path: Path) -> str:
     code = (
-        "import sys; from sim_backend.io.motion_clip import load_clip; c = load_clip(sys.argv[1]); "
+        "import sys; from sim_backend.skill.motion_clip import load_clip; c = load_clip(sys.argv[1]); "
         "print(c.n_frames, c.skill, c.contact_frame, c.fps)"
     )
     done = subprocess.run(

@@ -108,7 +108,7 @@ def test_clip_export_writes_a_library_clip_of_a_simulated_humanoid_stroke(
     scene.tabletennis.recording_path = str(playing_humanoid_recording)
     out = tmp_path / "stroke.npz"
     assert bpy.ops.tabletennis.export_clip(hit_index=mine[0], filepath=str(out)) == {"FINISHED"}
-    clip = importlib.import_module("sim_backend.io.motion_clip").load_clip(out)  # the library's own reader
+    clip = importlib.import_module("sim_backend.skill.motion_clip").load_clip(out)  # the library's own reader
     hit = hits[mine[0]]
     assert clip.skill == hit["skill"] and clip.fps == rec.meta["rate_hz"]
     # The clip is recentred on player 0's stance; its forward kinematics puts the paddle at the

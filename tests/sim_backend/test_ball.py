@@ -11,9 +11,9 @@ import mujoco
 import numpy as np
 import pytest
 
+from sim_backend.skill.clip_format import paddle_normal
 from sim_backend.world.ball_world import BallWorld, build_ball_model, quat_to_mat
 from sim_backend.world.dimensions import BALL, GRAVITY_MPS2, PADDLE, TABLE
-from sim_backend.world.paddle import paddle_normal
 from sim_backend.world.physics import BallPhysics
 from tests.sim_backend.reference_ball import (
     Aero,

@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim_backend.io.motion_clip import MotionClip
 from sim_backend.skill.ball_control import choose_skill
 from sim_backend.skill.bundle import BundleError
 from sim_backend.skill.loaders import load_controller
+from sim_backend.skill.motion_clip import MotionClip
 from sim_backend.skill.reference import DEFAULT_MOTIONS, Placement, Reference, Stroke, StrokeLibrary
 from sim_backend.skill.tracking import TrackingLaw
 from sim_backend.world.humanoid import (

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import zipfile
@@ -12,37 +11,27 @@ from typing import Any
 
 import numpy as np
 
-from sim_backend.io.atomic import atomic_write
-from sim_backend.skill.catalog import SKILLS
+from sim_backend.skill.clip_format import (
+    ARRAYS,
+    FLOAT32_ARRAYS,
+    FOOTWORK,
+    FORMAT_VERSION,
+    LABELS,
+    MIN_FPS,
+    NUM_HINGES,
+    ROOT_QPOS,
+    paddle_normal,
+    write_archive,
+)
 from sim_backend.world.humanoid import BODY_NAMES, HANDEDNESS, PlayerConfig, joint_names, joint_ranges_rad
 
-FORMAT_VERSION = 1
-MIN_FPS = 60.0
-ROOT_QPOS = 7
-NUM_HINGES = 31
-# Footwork clips carry no paddle contact; their label says which footwork pattern they are.
-FOOTWORK = (
-    "ready",
-    "split_step",
-    "shuffle_left",
-    "shuffle_right",
-    "crossover_left",
-    "crossover_right",
-    "recovery",
-)
-LABELS = (*SKILLS, *FOOTWORK)
 # Joint angles may sit on a limit but not past it; this absorbs float round-off only.
 LIMIT_TOL_RAD = 1e-6
 _QUAT_NORM_TOL = 1e-4
 # The contact summary in meta must agree with the per-frame arrays to this (it is a copy of them, and
 # the derived arrays are stored as float32).
 _CONTACT_TOL = 1e-4
-# Joint angles keep full precision; everything derived from them by forward kinematics is float32.
-_FLOAT32_ARRAYS = ("body_pos", "paddle_pos", "paddle_quat", "paddle_vel")
 _META_KEYS = ("format_version", "handedness", "height_m", "joint_names", "body_names", "generator")
-_ARRAYS = ("qpos", "body_pos", "paddle_pos", "paddle_quat", "paddle_vel", "foot_contact")
-# A fixed timestamp inside the archive keeps builds byte-for-byte reproducible.
-_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
 class ClipError(ValueError):
@@ -202,12 +191,6 @@ def _check_contact(clip: MotionClip, t: int) -> None:
             raise _fail(f"meta.contact.{key}", f"{got.tolist()} disagrees with frame {cf} ({value.tolist()})")
 
 
-def paddle_normal(quat_wxyz: np.ndarray) -> np.ndarray:
-    """World forehand-face normal (the paddle's local +z) of a (w, x, y, z) quaternion (..., 4)."""
-    w, x, y, z = np.moveaxis(np.asarray(quat_wxyz, dtype=float), -1, 0)
-    return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], axis=-1)
-
-
 def contact_summary(
     paddle_pos: np.ndarray, paddle_quat: np.ndarray, paddle_vel: np.ndarray, frame: int
 ) -> dict:
@@ -221,12 +204,6 @@ def contact_summary(
     }
 
 
-def _npy_bytes(a: np.ndarray) -> bytes:
-    buf = io.BytesIO()
-    np.lib.format.write_array(buf, np.asarray(a), allow_pickle=False)
-    return buf.getvalue()
-
-
 def save_clip(clip: MotionClip, path: str | Path) -> Path:
     """Validate and write the clip atomically as a byte-reproducible compressed `.npz`."""
     clip.validate()
@@ -234,19 +211,14 @@ def save_clip(clip: MotionClip, path: str | Path) -> Path:
     fields = {
         "fps": np.float64(clip.fps),
         **{
-            name: np.asarray(getattr(clip, name), dtype=np.float32 if name in _FLOAT32_ARRAYS else None)
-            for name in _ARRAYS
+            name: np.asarray(getattr(clip, name), dtype=np.float32 if name in FLOAT32_ARRAYS else None)
+            for name in ARRAYS
         },
         "skill": np.str_(clip.skill),
         "contact_frame": np.int64(clip.contact_frame),
         "meta": np.str_(json.dumps(clip.meta, sort_keys=True)),
     }
-    with atomic_write(path, suffix=".npz") as tmp, zipfile.ZipFile(tmp, "w") as zf:
-        for name, value in fields.items():
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            zf.writestr(info, _npy_bytes(value))
-    return path
+    return write_archive(path, fields)
 
 
 def load_clip(path: str | Path) -> MotionClip:
@@ -254,7 +226,7 @@ def load_clip(path: str | Path) -> MotionClip:
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as z:
-            missing = [k for k in ("fps", *_ARRAYS, "skill", "contact_frame", "meta") if k not in z.files]
+            missing = [k for k in ("fps", *ARRAYS, "skill", "contact_frame", "meta") if k not in z.files]
             if missing:
                 raise _fail("file", f"missing fields {missing}")
             raw = {k: z[k] for k in z.files}
