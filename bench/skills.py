@@ -4,7 +4,7 @@ the mixer, measured in the same run; writes the "Skill runtime" section of docs/
     .venv/bin/python bench/skills.py            # 150 balls per row, about 2 minutes on 2 cores
     .venv/bin/python bench/skills.py --balls 20 # to check the script
 
-The drill is training/evaluation/drill.py's (the evaluation's and the bandit learners' loop): the
+The drill is training/drill.py's (the evaluation's and the bandit learners' loop): the
 shipped tracker, the 1.2 kHz ball world, 240 Hz body steps, the controller at 30 Hz. The ratios
 against the first row are the figures; the machine is shared, so absolute rates are context.
 """
@@ -29,7 +29,7 @@ from sim_backend.skill.controller import SkillController  # noqa: E402
 from sim_backend.skill.loaders import load_ball_control, load_controller, load_mixer  # noqa: E402
 from sim_backend.skill.reference import StrokeLibrary  # noqa: E402
 from sim_backend.world.humanoid import PlayerConfig  # noqa: E402
-from training.evaluation.drill import run_drill  # noqa: E402
+from training.drill import run_drill  # noqa: E402
 
 
 def rate(balls: int, face_loop: bool, mixer: bool, seed: int = 0) -> float:

@@ -54,7 +54,9 @@ def skill_level(
     sheets: bool = True,
     jobs: int = 2,
 ) -> dict:
-    from training.__main__ import ball_control, evaluate_skills, imitate, mixer
+    from training.commands.bandits import ball_control, mixer
+    from training.commands.evaluate import evaluate_skills
+    from training.commands.imitate import imitate
     from training.evaluation.report import ROW_ANALYTIC, ROW_COMMANDED, ROW_OURS
 
     out.mkdir(parents=True, exist_ok=True)

@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from training.ball_control import BallControlConfig, ball_reward
-from training.evaluation.drill import StrokeRecord
+from training.ball_control.config import BallControlConfig, ball_reward
+from training.drill import StrokeRecord
 
 
 def test_the_reward_adds_paddle_landing_and_upright_terms():
@@ -64,7 +64,7 @@ def test_the_residual_moves_the_contact_point_turns_and_retimes_the_stroke():
 
 
 def test_the_mixer_reward_is_the_papers_weights_with_the_style_term_on_touched_strokes():
-    from training.mixer import MixerConfig, mixer_reward
+    from training.mixer.config import MixerConfig, mixer_reward
 
     class Style:  # a discriminator that gives every stroke probability 0.25
         def probability(self, skill, window):
@@ -90,8 +90,9 @@ def test_the_mixer_learns_over_the_residual_tied_to_its_tracker(tmp_path):
     from sim_backend.skill.loaders import DEFAULT_BALL_CONTROL, DEFAULT_CONTROLLER, load_controller
     from sim_backend.world.humanoid import PlayerConfig
     from sim_backend.world.physics import BallPhysics
-    from training.__main__ import mixer
-    from training.mixer import MixerConfig, MixerLearner
+    from training.commands.bandits import mixer
+    from training.mixer.config import MixerConfig
+    from training.mixer.learner import MixerLearner
 
     with pytest.raises(BundleError, match="nope.npz: no ball-control bundle"):
         mixer(0, DEFAULT_CONTROLLER, tmp_path / "run", 0, tmp_path / "nope.npz")
@@ -115,7 +116,7 @@ def test_a_mixer_run_is_tied_to_its_residual_on_resume_and_at_load(tmp_path):
     import pytest
 
     from sim_backend.skill.loaders import DEFAULT_BALL_CONTROL, DEFAULT_CONTROLLER, load_mixer
-    from training.__main__ import mixer
+    from training.commands.bandits import mixer
 
     out = tmp_path / "run"
     result = mixer(32, DEFAULT_CONTROLLER, out, 0, DEFAULT_BALL_CONTROL)  # one update of 32 balls

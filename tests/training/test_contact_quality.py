@@ -14,7 +14,7 @@ from sim_backend.players.floating import PaddleCommand
 from sim_backend.world import quat
 from sim_backend.world.dimensions import BALL, PADDLE
 from sim_backend.world.physics import BallPhysics
-from training.evaluation.drill import StrokeRecord, ball_on_blade
+from training.drill import StrokeRecord, ball_on_blade
 from training.evaluation.metrics import contact_quality, lands_on_far_half, resolved_face
 
 
@@ -111,7 +111,7 @@ def test_the_drill_records_face_contacts_a_ball_radius_and_half_a_blade_off_the_
     from sim_backend.skill.loaders import load_controller
     from sim_backend.skill.reference import StrokeLibrary
     from sim_backend.world.humanoid import PlayerConfig
-    from training.evaluation.drill import run_drill
+    from training.drill import run_drill
 
     policy, library = load_controller(None), StrokeLibrary.load()
 

@@ -102,7 +102,7 @@ def test_footwork_mode_steps_toward_strokes_that_start_to_the_side_as_the_runtim
     would otherwise start more than 0.25 s late."""
     from pathlib import Path
 
-    from sim_backend.io.motion_clip import load_clip
+    from sim_backend.skill.motion_clip import load_clip
     from sim_backend.skill.reference import rot_z
     from training.imitation.env import ImitationConfig
 

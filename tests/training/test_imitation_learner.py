@@ -7,7 +7,7 @@ import torch
 
 from sim_backend.skill.bundle import Segment, Spec, load_bundle
 from tests.training.test_imitation_env import _arm_swing_clip
-from training.__main__ import _with_latent
+from training.commands.imitate import with_latent
 from training.export import export_actor
 from training.imitation.env import ACTION_SPEC, OBS_SPEC
 from training.imitation.learner import ImitationLearner, ImitationLearnerConfig
@@ -36,7 +36,7 @@ def test_learner_trains_resumes_and_exports(tmp_path):
     path = export_actor(
         tmp_path / "b.npz",
         more.policy,
-        _with_latent(more),
+        with_latent(more),
         spec,
         ACTION_SPEC,
         {"name": "t", "kind": "imitation", "skill": None, "control_hz": 30.0},
@@ -61,19 +61,19 @@ def test_learner_trains_resumes_and_exports(tmp_path):
 def test_command_line_settings_override_the_config():
     import pytest
 
-    from training.__main__ import _overrides
+    from training.commands.common import apply_overrides
 
-    cfg = _overrides(["style_lr=2e-5", "style_hidden=[64, 32]"], ImitationLearnerConfig())
+    cfg = apply_overrides(["style_lr=2e-5", "style_hidden=[64, 32]"], ImitationLearnerConfig())
     assert cfg.style_lr == 2e-5 and cfg.style_hidden == (64, 32)
     assert cfg.encoder_weight == ImitationLearnerConfig().encoder_weight  # untouched
     with pytest.raises(SystemExit, match="unknown setting"):
-        _overrides(["bogus=1"], ImitationLearnerConfig())
+        apply_overrides(["bogus=1"], ImitationLearnerConfig())
 
 
 def _bundle_of(learner, path, latent):
     spec = Spec((*OBS_SPEC.segments, Segment("latent", latent)))
     manifest = {"name": "t", "kind": "imitation", "skill": None, "control_hz": 30.0}
-    return export_actor(path, learner.policy, _with_latent(learner), spec, ACTION_SPEC, manifest)
+    return export_actor(path, learner.policy, with_latent(learner), spec, ACTION_SPEC, manifest)
 
 
 def test_a_new_run_starts_from_a_bundle_and_acts_as_the_bundle_does(tmp_path):

@@ -72,7 +72,7 @@ def test_the_skill_level_command_is_on_the_command_line() -> None:
 def test_evaluate_skills_in_two_processes_reports_what_one_does(tmp_path: Path, monkeypatch) -> None:
     """Rows evaluated side by side (--jobs 2) see the same balls and give the same report, row order
     kept; only the wall-clock times differ."""
-    from training.__main__ import evaluate_skills
+    from training.commands.evaluate import evaluate_skills
 
     monkeypatch.chdir(Path(__file__).resolve().parents[2])
 

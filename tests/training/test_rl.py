@@ -7,7 +7,7 @@ import json
 import numpy as np
 import torch
 
-from training.__main__ import SMOKE_PPO
+from training.commands.smoke import SMOKE_PPO
 from training.rl.config import RunConfig
 from training.rl.normalizer import RunningNormalizer
 from training.rl.runner import OnPolicyRunner

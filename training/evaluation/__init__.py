@@ -1,1 +1,2 @@
-"""Evaluation of the skill level: the drill, the metrics and the report (python -m training evaluate-skills)."""
+"""Evaluation of the skill level on the drill (training.drill): the metrics, the report and the contact
+sheets (python -m training evaluate-skills)."""

@@ -1,16 +1,17 @@
-"""The skill level's metrics (the paper's Table 1), computed on drill strokes (training.evaluation.drill).
+"""The skill level's metrics (the paper's Table 1), computed on drill strokes (training.drill).
 
 - Skill accuracy: the nearest-centroid skill classifier of the motion library
   (training.motions.classifier), fitted on the reference clips only, names the commanded skill from
   the simulated paddle state at contact (paddle position from the pelvis, face normal and velocity,
   in the heading frame).
-- Discriminator score (our reading of Eq. 10): one test discriminator per skill, trained apart from
-  every policy on the reference clips alone (that skill's clips positive, all other stroke clips
-  negative): an L2-regularised logistic regression on the joint angles at seven instants from 0.4 s
-  before the contact to 0.2 s after. Held out (4-fold over the clips), reference clips of the right
-  skill score 3.59 on average and those of other skills 0.03: a score near 3.6 means "as that
-  skill's reference clips". The score of a stroke is -log(1 - D) of its commanded skill's
-  discriminator, averaged over strokes that touched the ball.
+- Discriminator score (our reading of Eq. 10): one test discriminator per skill
+  (training.motions.discriminators), trained apart from every policy on the reference clips alone
+  (that skill's clips positive, all other stroke clips negative): an L2-regularised logistic
+  regression on the joint angles at seven instants from 0.4 s before the contact to 0.2 s after.
+  Held out (4-fold over the clips), reference clips of the right skill score 3.59 on average and
+  those of other skills 0.03: a score near 3.6 means "as that skill's reference clips". The score of
+  a stroke is -log(1 - D) of its commanded skill's discriminator, averaged over strokes that touched
+  the ball.
 - Diversity score (our reading of Eq. 11): the mean pairwise distance between those same 217-number
   motion descriptors of strokes of one commanded skill, averaged over skills.
 - Avg hits: good returns per drill episode; landing error: distance from the target of the good
@@ -31,26 +32,13 @@ import numpy as np
 from sim_backend.ballistics.flight import BallState, landing, on_table
 from sim_backend.ballistics.planner import RacketPlanner
 from sim_backend.ballistics.racket import hit as racket_hit
-from sim_backend.io.motion_clip import MotionClip, paddle_normal
 from sim_backend.skill.catalog import SKILLS
+from sim_backend.skill.motion_clip import MotionClip, paddle_normal
 from sim_backend.world.dimensions import PADDLE
 from sim_backend.world.physics import BallPhysics
-from training.evaluation.drill import DrillResult, StrokeRecord
+from training.drill import DrillResult, StrokeRecord
 from training.motions.classifier import NearestCentroid, contact_features
-
-# Seven instants, at 30 Hz steps from the drill's window (-12 .. +6 steps around the contact).
-DESCRIPTOR_STEPS = (0, 3, 6, 9, 12, 15, 18)
-
-
-def clip_window(clip: MotionClip) -> np.ndarray:
-    """(19, 31) joint angles of a stroke clip at 30 Hz from 0.4 s before its contact to 0.2 s after."""
-    times = clip.contact_frame / clip.fps + np.arange(-12, 7) / 30.0
-    frames = np.clip(np.round(times * clip.fps).astype(int), 0, clip.n_frames - 1)
-    return clip.qpos[frames, 7:]
-
-
-def descriptor(window: np.ndarray) -> np.ndarray:
-    return np.asarray(window)[list(DESCRIPTOR_STEPS)].reshape(-1)
+from training.motions.discriminators import TestDiscriminators, descriptor
 
 
 def stroke_contact_features(rec: StrokeRecord) -> np.ndarray:
@@ -62,41 +50,6 @@ def stroke_contact_features(rec: StrokeRecord) -> np.ndarray:
     c, s = math.cos(-yaw), math.sin(-yaw)
     heading = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     return np.concatenate([heading @ (pos - root[0:3]), heading @ paddle_normal(quat), heading @ vel])
-
-
-class TestDiscriminators:
-    """One logistic regression per skill on clip descriptors (see the module docstring)."""
-
-    def __init__(
-        self, clips: Sequence[MotionClip], l2: float = 0.3, steps: int = 3000, lr: float = 0.5
-    ) -> None:
-        strokes = [c for c in clips if c.contact_frame >= 0]
-        x = np.stack([descriptor(clip_window(c)) for c in strokes])
-        self.mean, self.std = x.mean(0), x.std(0) + 1e-6
-        xs = (x - self.mean) / self.std
-        labels = np.array([c.skill for c in strokes])
-        self.weights: dict[str, tuple[np.ndarray, float]] = {}
-        self.train_accuracy: dict[str, float] = {}
-        for skill in SKILLS:
-            y = (labels == skill).astype(float)
-            # Balance the 1:4 classes so the discriminator is not a majority vote.
-            wts = np.where(y > 0, 0.5 / max(y.mean(), 1e-9), 0.5 / max(1 - y.mean(), 1e-9)) / len(y)
-            w, b = np.zeros(xs.shape[1]), 0.0
-            for _ in range(steps):
-                p = 1 / (1 + np.exp(-(xs @ w + b)))
-                g = wts * (p - y)
-                w -= lr * (xs.T @ g + l2 * w)
-                b -= lr * g.sum()
-            self.weights[skill] = (w, b)
-            self.train_accuracy[skill] = float(np.mean(((xs @ w + b) > 0) == (y > 0)))
-
-    def probability(self, skill: str, window: np.ndarray) -> float:
-        w, b = self.weights[skill]
-        z = (descriptor(window) - self.mean) / self.std
-        return float(1 / (1 + np.exp(-(z @ w + b))))
-
-    def score(self, skill: str, window: np.ndarray) -> float:
-        return -math.log(max(1.0 - self.probability(skill, window), 1e-4))
 
 
 def summarize(result: DrillResult, clips: Sequence[MotionClip], discriminators: TestDiscriminators) -> dict:

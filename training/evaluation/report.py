@@ -17,17 +17,19 @@ import numpy as np
 
 from sim_backend.ballistics.launcher import HARD_LAUNCH, LaunchSpec
 from sim_backend.io.atomic import atomic_write
-from sim_backend.io.motion_clip import MotionClip
 from sim_backend.skill.bundle import Policy
 from sim_backend.skill.catalog import SKILLS
 from sim_backend.skill.controller import SkillController
+from sim_backend.skill.motion_clip import MotionClip
 from sim_backend.skill.reference import Placement, Reference, StrokeLibrary
 from sim_backend.world.dimensions import PADDLE
 from sim_backend.world.humanoid import PlayerConfig
-from training.evaluation.drill import run_drill
-from training.evaluation.metrics import CENTRED_M, TestDiscriminators, summarize
+from training.drill import run_drill
+from training.evaluation.metrics import CENTRED_M, summarize
+from training.motions.discriminators import TestDiscriminators
 
-# The default rows of the report (training/__main__.py builds them; the pipeline's install reads them).
+# The default rows of the report (training/commands/evaluate.py builds them; the pipeline's install
+# reads them).
 ROW_OURS = "ours: skill + universal, mixer"
 ROW_COMMANDED = "commanded skill only (no mixer)"
 ROW_ET = "ET: explicit transitions"

@@ -13,7 +13,8 @@ each clip a random next one, rotated up to `max_yaw_rad` and shifted up to `max_
 started part-way into its ready phase and blended in, so the policy learns to step between strokes.
 With `footwork=True` as well, a stroke's contact comes a ball's lead time after the chain and the
 runtime's side step goes first where the stroke starts to the side of the body (one runtime stroke
-may move the body up to 0.6 m, `BallControlConfig.max_shift_m`; raise `max_shift_m` to match).
+may move the body up to 0.6 m, sim_backend.skill.ball_control.BallControlLimits.max_shift_m; raise
+`max_shift_m` to match).
 """
 
 from __future__ import annotations
@@ -24,8 +25,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from sim_backend.io.motion_clip import FOOTWORK, MotionClip
 from sim_backend.skill.bundle import Segment, Spec
+from sim_backend.skill.motion_clip import FOOTWORK, MotionClip
 from sim_backend.skill.reference import (
     TRACKER_OBS,
     Placement,

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sim_backend.io.motion_clip import MotionClip
+from sim_backend.skill.motion_clip import MotionClip
 from sim_backend.skill.observations import heading_rotation, yaw_of
 from sim_backend.world.ball_world import quat_to_mat
 from sim_backend.world.humanoid import BODY_NAMES

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from sim_backend.io.motion_clip import MotionClip
 from sim_backend.skill.bundle import BundleError, load_bundle
+from sim_backend.skill.motion_clip import MotionClip
 from training.imitation.env import ImitationConfig, ImitationEnv
 from training.imitation.features import FRAME_SIZE, ReferenceTransitions
 from training.rl.checkpoint import load_checkpoint, save_checkpoint

@@ -8,7 +8,7 @@ import sys
 import time
 from pathlib import Path
 
-from sim_backend.io.motion_clip import ClipError, load_clip, save_clip
+from sim_backend.skill.motion_clip import ClipError, load_clip, save_clip
 from training.motions.build import DEFAULT_OUT, BuildError, build_clip, build_library, library_entries
 from training.motions.bvh import BvhError, load_bvh
 from training.motions.quality import clip_quality, quality_failures

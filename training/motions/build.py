@@ -14,8 +14,8 @@ from importlib.metadata import version
 from pathlib import Path
 
 from sim_backend.io.atomic import atomic_write
-from sim_backend.io.motion_clip import FORMAT_VERSION, MotionClip, save_clip
 from sim_backend.skill.catalog import SKILLS
+from sim_backend.skill.motion_clip import FORMAT_VERSION, MotionClip, save_clip
 from training.motions.classifier import held_out_accuracy
 from training.motions.footwork import footwork_specs, plan_footwork
 from training.motions.kinematics import PlayerModel, player_model

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim_backend.io.motion_clip import MotionClip, paddle_normal
+from sim_backend.skill.motion_clip import MotionClip, paddle_normal
 
 
 def contact_features(clip: MotionClip) -> np.ndarray:

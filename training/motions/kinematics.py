@@ -8,7 +8,7 @@ from functools import cache
 import mujoco
 import numpy as np
 
-from sim_backend.io.motion_clip import FOOTWORK, FORMAT_VERSION, MotionClip, contact_summary
+from sim_backend.skill.motion_clip import FOOTWORK, FORMAT_VERSION, MotionClip, contact_summary
 from sim_backend.world.body_world import BodyWorld, PlayerIndex, build_body_world, stance_x_m
 from sim_backend.world.humanoid import BODY_NAMES, PlayerConfig, joint_names
 

@@ -8,7 +8,7 @@ from functools import cache
 import mujoco
 import numpy as np
 
-from sim_backend.io.motion_clip import ROOT_QPOS, MotionClip
+from sim_backend.skill.motion_clip import ROOT_QPOS, MotionClip
 from sim_backend.world.humanoid import joint_names
 from training.motions.ik import FrameTarget, solve_clip_ik
 from training.motions.kinematics import PlayerModel, make_clip

@@ -9,7 +9,7 @@ from functools import cache
 import mujoco
 import numpy as np
 
-from sim_backend.io.motion_clip import ROOT_QPOS, MotionClip
+from sim_backend.skill.motion_clip import ROOT_QPOS, MotionClip
 from sim_backend.world.humanoid import BODY_NAMES, joint_ranges_rad
 from training.motions.kinematics import PlayerModel, player_model
 

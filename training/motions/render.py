@@ -10,7 +10,7 @@ import numpy as np
 
 import sim_backend  # noqa: F401  (chooses MUJOCO_GL=egl on a headless machine before mujoco renders)
 from sim_backend.io.atomic import atomic_write
-from sim_backend.io.motion_clip import MotionClip
+from sim_backend.skill.motion_clip import MotionClip
 from sim_backend.world.arena import add_arena
 from sim_backend.world.humanoid import ROOT_JOINT, add_humanoid
 

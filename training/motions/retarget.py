@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sim_backend.io.motion_clip import FOOTWORK, LABELS, ROOT_QPOS, MotionClip
+from sim_backend.skill.motion_clip import FOOTWORK, LABELS, ROOT_QPOS, MotionClip
 from sim_backend.world.humanoid import BODY_NAMES, ready_pose
 from training.motions.bvh import BvhClip, BvhError
 from training.motions.curves import frame_quat

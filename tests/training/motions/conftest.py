@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from sim_backend.io.motion_clip import MotionClip, load_clip
+from sim_backend.skill.motion_clip import MotionClip, load_clip
 
 LIBRARY = Path(__file__).resolve().parents[3] / "presets" / "motions"
 

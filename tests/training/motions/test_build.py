@@ -7,7 +7,7 @@ import json
 
 import pytest
 
-from sim_backend.io.motion_clip import load_clip, save_clip
+from sim_backend.skill.motion_clip import load_clip, save_clip
 from training.motions.build import BuildError, LibraryEntry, build_clip, build_library, library_entries
 from training.motions.strokes import plan_stroke, variations
 

@@ -10,7 +10,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from sim_backend.io.motion_clip import load_clip
+from sim_backend.skill.motion_clip import load_clip
 from sim_backend.world.body_world import build_body_world
 from sim_backend.world.humanoid import BODY_NAMES, PlayerConfig
 from training.motions.__main__ import main

@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from sim_backend.io.motion_clip import ClipError, load_clip, save_clip
+from sim_backend.skill.motion_clip import ClipError, load_clip, save_clip
 from training.motions.kinematics import make_clip, player_model
 
 

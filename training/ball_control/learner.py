@@ -1,26 +1,20 @@
 """Ball control, learned: a residual on top of the analytic stroke choice, trained by PPO in the drill.
 
-For each ball the analytic ball control (sim_backend.skill.controller.BallControl) picks the stroke,
+For each ball the analytic ball control (sim_backend.skill.ball_control.BallControl) picks the stroke,
 its variation, timing, floor shift and aim from the flight prediction. It cannot know how the
 tracking policy will actually execute the stroke (late, short, drifting). The learned part
-omega(a | context) sees what the analytic choice saw and chose (sim_backend.skill.controller.BALL_CONTEXT:
+omega(a | context) sees what the analytic choice saw and chose (sim_backend.skill.ball_control.BALL_CONTEXT:
 the ball at contact, the target, the skill command, the chosen contact point, aim, lead and move) and
 outputs a correction (BALL_ACTION: contact offset, yaw, timing). One decision per ball, so PPO runs
-as a contextual bandit: every ball is a one-step episode.
-
-Reward, the paper's Eq. 5-7 in one-step form: 0.8 exp(-d^2 / 2 sigma_p^2) with d the closest
-paddle-ball distance before the contact (0 once touched), + 0.8 exp(-e^2 / 2 sigma_l^2) with e
-the landing error of a good return (0 otherwise), + 0.2 while the body stays up (the style term's
-place: the motion itself is the tracked clip's).
+as a contextual bandit: every ball is a one-step episode. The reward: training.ball_control.config.
 """
 
 from __future__ import annotations
 
 import json
-import math
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -31,53 +25,12 @@ from sim_backend.skill.ball_control import BALL_ACTION, BALL_CONTEXT
 from sim_backend.skill.controller import SkillController
 from sim_backend.skill.reference import StrokeLibrary
 from sim_backend.world.humanoid import PlayerConfig
-from training.evaluation.drill import StrokeRecord, run_drill
+from training.ball_control.config import BallControlConfig, ball_reward
+from training.drill import StrokeRecord, run_drill
 from training.rl.checkpoint import load_checkpoint, save_checkpoint
 from training.rl.modules import ActorCritic
 from training.rl.normalizer import RunningNormalizer
 from training.rl.runner import pick_device
-
-
-@dataclass(frozen=True)
-class BallControlConfig:
-    # Run 2's settings (docs/training.md): run 1's std 0.3 on 256 balls per update did not learn.
-    total_balls: int = 12_288
-    balls_per_update: int = 512
-    hidden_sizes: tuple[int, ...] = (128, 128)
-    activation: str = "elu"
-    action_std: float = 0.5
-    learning_rate: float = 3e-4
-    epochs: int = 5
-    minibatch_size: int = 128
-    clip: float = 0.2
-    value_coef: float = 1.0
-    paddle_weight: float = 0.8
-    ball_weight: float = 0.8
-    upright_weight: float = 0.2
-    paddle_sigma_m: float = 0.1
-    # The paddle term of a touched ball on the paddle-ball distance at the contact (Eq. 5 at that
-    # instant: a ball met by the rim scores less than one met by the blade's centre) instead of as if 0.
-    paddle_at_contact: bool = False
-    landing_sigma_m: float = 0.3
-    max_hits: int = 5
-    checkpoint_every_updates: int = 2
-    seed: int = 0
-    device: str = "auto"
-
-
-def ball_reward(rec: StrokeRecord, cfg: BallControlConfig) -> float:
-    """The one-step reward of one ball (see the module docstring)."""
-    if rec.hit:
-        at_contact = cfg.paddle_at_contact and rec.contact_blade is not None
-        d = float(np.linalg.norm(rec.contact_blade)) if at_contact else 0.0
-    else:
-        d = rec.closest_m
-    r = cfg.paddle_weight * math.exp(-(d**2) / (2 * cfg.paddle_sigma_m**2)) if math.isfinite(d) else 0.0
-    if rec.good:
-        r += cfg.ball_weight * math.exp(-(rec.landing_error_m**2) / (2 * cfg.landing_sigma_m**2))
-    if not rec.fell:
-        r += cfg.upright_weight
-    return r
 
 
 class _Sampler:
@@ -108,7 +61,7 @@ class BallControlLearner:
     """PPO as a contextual bandit in the drill: one decision per ball (the ball-control residual).
 
     Subclasses change what is decided (`context_spec`, `action_spec`, `attach`) and how it is scored
-    (`reward`): training.mixer.MixerLearner.
+    (`reward`): training.mixer.learner.MixerLearner.
     """
 
     context_spec = BALL_CONTEXT
@@ -262,39 +215,3 @@ class BallControlLearner:
                 vl += value_loss.item()
                 k += 1
         return {"policy_loss": pl / k, "value_loss": vl / k}
-
-
-def export_bandit(learner: BallControlLearner, path: str | Path, tracker_path: str | Path, command: str,
-                  commit: str, kind: str, **manifest_extra) -> Path:  # fmt: skip
-    """A bandit learner's policy as a `kind` bundle, tied to the tracker it was trained with (its sha256)."""
-    import hashlib
-
-    from training.export import export_actor
-
-    manifest = {
-        "name": kind,
-        "kind": kind,
-        "skill": None,
-        "control_hz": 30.0,
-        **manifest_extra,
-        "tracker_sha256": hashlib.sha256(Path(tracker_path).read_bytes()).hexdigest(),
-        "provenance": {
-            "command": command,
-            "config": asdict(learner.config),
-            "commit": commit,
-            "balls": learner.balls,
-            "wall_clock_s": learner.wall_s,
-            "tracker": str(tracker_path),
-        },
-    }
-    return export_actor(
-        path, learner.policy, learner.normalizer, learner.context_spec, learner.action_spec, manifest
-    )
-
-
-def export_ball_control(
-    learner: BallControlLearner, path: str | Path, tracker_path: str | Path, command: str, commit: str
-) -> Path:
-    """The learned residual as a `ball_control` bundle."""
-    return export_bandit(learner, path, tracker_path, command, commit, "ball_control",
-                         residual_scale=[0.15, 0.15, 0.2, 0.08])  # fmt: skip

@@ -1,11 +1,14 @@
-"""The skill level's drill: a launcher feeds balls to one humanoid until it fails to return one.
+"""The skill level's drill: launched balls played one at a time by a skill controller, until one is not
+returned. It is the evaluation's loop (training.evaluation) and the bandit learners' (training.ball_control,
+training.mixer: one decision per ball).
 
 One episode: the humanoid starts in its ready stance; a ball is launched at it (sim_backend.ballistics.launcher,
 from the training or the hard distribution) with a skill command and a landing target on the far
 half; the humanoid's controller plays a stroke. A good return touches the paddle and then lands on
 the far half; then the next ball comes (the body keeps its state). The first ball not returned
 well ends the episode; "Avg hits" is the mean count of good returns per episode, capped at
-`max_hits`. Each stroke is recorded for the style and skill metrics (training.evaluation.metrics).
+`max_hits`. Each stroke is recorded (`StrokeRecord`): the learners' rewards and the evaluation's
+style and skill metrics are computed from it.
 
 The loop is the same as a match's (sim_backend.match.loop): the 1.2 kHz ball world with the paddle taken
 from the hand at every 240 Hz body step, and the controller's PD targets at 30 Hz.
