@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 from sim_backend.io.atomic import atomic_write
+from training.provenance import repo_relative
 
 
 def _stage(out: Path, name: str, run) -> dict:
@@ -135,5 +136,5 @@ def skill_level(
         for src, dst in copies:
             with atomic_write(dst) as tmp:
                 shutil.copyfile(src, tmp)
-        log["installed"] = [str(d) for _, d in copies]
+        log["installed"] = [repo_relative(d) for _, d in copies]
     return log

@@ -3,10 +3,10 @@ bandit in the drill) on top of a tracker, trained or resumed, and exported as bu
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-from training.commands.common import apply_overrides, git_commit
+from training.commands.common import apply_overrides
+from training.provenance import git_commit, launch_command
 
 
 def train_bandit(
@@ -35,7 +35,7 @@ def train_bandit(
     if balls > learner.balls:
         learner.config = replace(learner.config, total_balls=balls)
         history = learner.train()
-    path = export(learner, out / bundle, tracker, " ".join(sys.argv), git_commit())
+    path = export(learner, out / bundle, tracker, launch_command(), git_commit())
     last = history[-1] if history else {}
     return {"bundle": str(path), "balls": learner.balls, "reward": last.get("reward")}
 

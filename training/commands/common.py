@@ -1,15 +1,9 @@
-"""What the commands share: the commit a run was launched from, `--set KEY=VALUE` settings on a config,
-and tasks run side by side in forked processes."""
+"""What the commands share: `--set KEY=VALUE` settings on a config, and tasks run side by side in forked
+processes (the run's provenance is training/provenance.py)."""
 
 from __future__ import annotations
 
 import json
-import subprocess
-
-
-def git_commit() -> str:
-    out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
-    return out.stdout.strip() or "unknown"
 
 
 def apply_overrides(pairs: list[str], config):

@@ -8,8 +8,9 @@ import json
 import sys
 from pathlib import Path
 
-from training.commands.common import apply_overrides, git_commit
+from training.commands.common import apply_overrides
 from training.export import export_actor
+from training.provenance import git_commit, launch_command, repo_relative
 
 
 def imitate(
@@ -39,14 +40,14 @@ def imitate(
         list(overrides), ImitationLearnerConfig(n_envs=n_envs, total_samples=samples, seed=seed)
     )
     learner = ImitationLearner(clips, config, out)
-    launch = {"command": " ".join(sys.argv), "commit": git_commit(), "from_samples": learner.samples}
+    launch = {"command": launch_command(), "commit": git_commit(), "from_samples": learner.samples}
     if init is not None:
         if learner.samples:
             print(f"{out}: resuming from its checkpoint; --init {init} ignored", file=sys.stderr)
         else:
             learner.init_from_bundle(init)
             launch["init"] = {
-                "bundle": str(init),
+                "bundle": repo_relative(init),
                 "sha256": hashlib.sha256(Path(init).read_bytes()).hexdigest(),
             }
     launches = out / "launches.jsonl"
@@ -64,7 +65,7 @@ def imitate(
         "velocity_feedforward": config.env.velocity_feedforward,
         "latent_size": config.latent_size,
         "provenance": {
-            "command": " ".join(sys.argv),
+            "command": launch_command(),
             # Every training launch on this run directory (a run resumed from checkpoints has several).
             "launches": [json.loads(line) for line in launches.read_text().splitlines()]
             if launches.exists()

@@ -3,11 +3,10 @@ learning happens."""
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
-from training.commands.common import git_commit
 from training.export import export_actor
+from training.provenance import git_commit, launch_command
 from training.rl.config import PPOConfig, RunConfig
 from training.rl.runner import OnPolicyRunner
 from training.tasks.reach import ACTION_SPEC, OBS_SPEC, FloatingReach
@@ -29,7 +28,7 @@ def smoke(samples: int, out: Path, n_envs: int = 32, seed: int = 0, quiet: bool 
         "skill": None,
         "control_hz": 30.0,
         "provenance": {
-            "command": " ".join(sys.argv),
+            "command": launch_command(),
             "config": runner.config.ppo.to_dict(),
             "commit": git_commit(),
             "samples": runner.samples,

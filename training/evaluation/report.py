@@ -27,6 +27,7 @@ from sim_backend.world.humanoid import PlayerConfig
 from training.drill import run_drill
 from training.evaluation.metrics import CENTRED_M, summarize
 from training.motions.discriminators import TestDiscriminators
+from training.provenance import portable
 
 # The default rows of the report (training/commands/evaluate.py builds them; the pipeline's install
 # reads them).
@@ -165,9 +166,10 @@ def evaluate_controller(
         "ball_control": "learned residual" if ball_policy is not None else "analytic",
         "skills": skills,
         "transition": transition,
-        "mixer": mixer.manifest.get("provenance") if mixer is not None else None,
-        "provenance": policy.manifest.get("provenance", {}),
-        "ball_control_provenance": ball_policy.manifest.get("provenance")
+        # Provenance as the bundles recorded it, with commands written portably (python -m training ...).
+        "mixer": portable(mixer.manifest.get("provenance")) if mixer is not None else None,
+        "provenance": portable(policy.manifest.get("provenance", {})),
+        "ball_control_provenance": portable(ball_policy.manifest.get("provenance"))
         if ball_policy is not None
         else None,
     }
