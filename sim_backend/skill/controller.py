@@ -1,6 +1,7 @@
 """Humanoids that play strokes: a learned tracking policy follows a reference built from the stroke library.
 
-The skill level's runtime (docs/training.md, "Runtime"). Per incoming ball the player's ball control
+The skill level's runtime (docs/training.md, "Runtime pieces training must match").
+Per incoming ball the player's ball control
 picks a stroke: the skill (the shot's, or forehand/backhand, drive/push/smash from where the ball
 will be), one of the skill's reference variations, the time of contact, a shift of the whole clip on
 the floor so that the clip's paddle meets the predicted ball, and a yaw that aims the return at the
@@ -409,7 +410,7 @@ class SkillController:
 
         The tracked swing meets the ball 7-15 degrees off the aimed face, with a racket velocity
         25-30 degrees off the reference's; had the face been the one re-solved for the actual racket
-        velocity, 2-5 times as many touched balls would have been returned (docs/training.md,
+        velocity, 2-5 times as many touched balls would have been returned (docs/training_runs.md,
         "Fourth session"). The 30 Hz tracker cannot correct that; this loop runs at 240 Hz."""
         cfg, tr = self.face_loop, self.tracks[0]
         if len(self.tracks) > 1 and self.phi[MIXER_GROUPS.index("wrist")] > 0.5:

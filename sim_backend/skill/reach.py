@@ -1,7 +1,7 @@
 """Reach: a closed-loop correction of the reference's torso and playing arm toward the ball.
 
 The tracker follows its reference, but the body seldom stands where the reference's pelvis is when
-the ball arrives (docs/training.md, "What limits it"): a clip placed to meet the ball from the
+the ball arrives (docs/training_runs.md, "Second session", "What limits it, measured"): a clip placed to meet the ball from the
 reference's pelvis misses it from the real one. At every control tick before a contact this module
 predicts where the paddle will be at the contact if the body goes on following the reference from
 where it actually is (the pelvis's present offset from the reference carried to the contact), and

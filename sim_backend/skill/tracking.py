@@ -4,7 +4,7 @@ MuJoCo's position actuators apply `kp (ctrl - q) - kv qdot`. Holding `ctrl` at t
 makes the damping term fight every reference motion: at ASE's gains `kv / kp` is 0.1 s, so a 30 rad/s
 swing lags by about 3 rad. Leading the target by `(kv / kp) qdot_ref` turns the law into
 `kp (q_ref - q) + kv (qdot_ref - qdot)`, a PD tracker with a velocity reference (measured on the stroke
-clips with zero policy action: paddle error at contact 20 -> 5 cm on backhand drives, docs/training.md).
+clips with zero policy action: paddle error at contact 20 -> 5 cm on backhand drives, docs/training_runs.md, "Second session").
 The policy's action is an offset on top, `action_scale_rad` per unit, clipped to [-1, 1].
 """
 

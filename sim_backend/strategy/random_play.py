@@ -56,7 +56,7 @@ def cooperative_push(ball: BallState, player: int, handedness: str) -> str:
 
     Pushes are the strokes the tracked humanoid returns best (drill, 300 balls per commanded skill:
     forehand push 45 good returns, backhand push 20, backhand drive 7, forehand drive 5, smash 3;
-    docs/training.md, "Fourth session"). The side is where the ball's straight-line course crosses the
+    docs/training_runs.md, "Fourth session"). The side is where the ball's straight-line course crosses the
     player's end line, seen from the player."""
     end_x = side_sign(player) * TABLE.half_length_m
     vx = ball.vel[0]

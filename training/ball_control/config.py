@@ -18,7 +18,7 @@ from training.drill import StrokeRecord
 
 @dataclass(frozen=True)
 class BallControlConfig:
-    # Run 2's settings (docs/training.md): run 1's std 0.3 on 256 balls per update did not learn.
+    # Run 2's settings (docs/training_runs.md, "Runs"): run 1's std 0.3 on 256 balls per update did not learn.
     total_balls: int = 12_288
     balls_per_update: int = 512
     hidden_sizes: tuple[int, ...] = (128, 128)
