@@ -81,6 +81,7 @@ class BodyWorld:
     spec: mujoco.MjSpec
     players: tuple[PlayerIndex, ...]
     sides: tuple[int, ...] = (0, 1)
+    motors: tuple[bool, ...] = (False, False)
 
     def ready_qpos(self) -> np.ndarray:
         """(nq,) qpos with every player in the ready pose on its side, feet flat just above the floor."""
@@ -97,10 +98,11 @@ class BodyWorld:
         return qpos
 
     def ready_ctrl(self) -> np.ndarray:
-        """(nu,) PD targets holding every player in the ready pose."""
+        """(nu,) PD targets holding every player in the ready pose (zero torque for a player on motors)."""
         ctrl = np.zeros(self.model.nu)
-        for p in self.players:
-            ctrl[p.actuator_ids] = ready_pose(p.config)
+        for p, motors in zip(self.players, self.motors, strict=False):
+            if not motors:
+                ctrl[p.actuator_ids] = ready_pose(p.config)
         return ctrl
 
 
@@ -147,12 +149,16 @@ def _index_player(model: mujoco.MjModel, config: PlayerConfig, prefix: str) -> P
 
 
 def build_body_world(
-    players: Sequence[PlayerConfig], timestep_s: float = 1 / 240, sides: Sequence[int] | None = None
+    players: Sequence[PlayerConfig],
+    timestep_s: float = 1 / 240,
+    sides: Sequence[int] | None = None,
+    motors: Sequence[bool] | None = None,
 ) -> BodyWorld:
     """Compile a floor and one humanoid per config, with the keyframe READY_KEY.
 
     Player i stands on side `sides[i]` (default i) and is named with that side's prefix, so a match
     of a humanoid against a floating paddle keeps the humanoid's names and stance of its side.
+    `motors[i]`: player i's joints are driven by torque motors instead of PD position actuators.
     """
     if not 1 <= len(players) <= MAX_PLAYERS:
         raise ValueError(f"players must hold 1 to {MAX_PLAYERS} configs, got {len(players)}")
@@ -178,7 +184,10 @@ def build_body_world(
         size=[FLOOR.length_m / 2, FLOOR.width_m / 2, 0.1],
         rgba=[0.35, 0.38, 0.42, 1.0],
     )
-    for side, config in zip(sides, players, strict=True):
+    motors = tuple(bool(m) for m in motors) if motors is not None else (False,) * len(players)
+    if len(motors) != len(players):
+        raise ValueError(f"motors must give one flag per player, got {list(motors)}")
+    for side, config, on_motors in zip(sides, players, motors, strict=True):
         yaw = facing_yaw_rad(side)
         add_humanoid(
             spec,
@@ -186,6 +195,7 @@ def build_body_world(
             player_prefix(side),
             pos=(stance_x_m(side), 0.0, 1.0),
             quat=(math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)),
+            motors=on_motors,
         )
     for side in sides:
         site = f"{player_prefix(side)}paddle"
@@ -201,6 +211,6 @@ def build_body_world(
         _index_player(model, c, player_prefix(side)) for side, c in zip(sides, players, strict=True)
     )
     # The keyframe needs the compiled model's forward kinematics; adding it renumbers nothing.
-    draft = BodyWorld(model=model, spec=spec, players=indices, sides=sides)
+    draft = BodyWorld(model=model, spec=spec, players=indices, sides=sides, motors=motors)
     spec.add_key(name=READY_KEY, qpos=draft.ready_qpos(), ctrl=draft.ready_ctrl())
-    return BodyWorld(model=spec.compile(), spec=spec, players=indices, sides=sides)
+    return BodyWorld(model=spec.compile(), spec=spec, players=indices, sides=sides, motors=motors)

@@ -442,8 +442,11 @@ def add_humanoid(
     prefix: str,
     pos: tuple[float, float, float] = (0.0, 0.0, 1.0),
     quat: tuple[float, float, float, float] = (1.0, 0.0, 0.0, 0.0),
+    motors: bool = False,
 ) -> mujoco.MjsBody:
-    """Add one player under the world body: 15 bodies, free joint `{prefix}root`, 31 position actuators.
+    """Add one player under the world body: 15 bodies, free joint `{prefix}root`, 31 position actuators
+    (ASE's PD gains), or with `motors` 31 torque motors at the same torque limits (for a controller that
+    computes torques itself, such as the whole-body controller).
 
     `pos`/`quat` place the pelvis (the hip joints' midpoint). The paddle (site `{prefix}paddle`) never
     collides here: the ball lives in a separate world. Returns the pelvis body.
@@ -485,7 +488,12 @@ def add_humanoid(
         act = spec.add_actuator(
             name=f"{prefix}{j.name}", target=f"{prefix}{j.name}", trntype=mujoco.mjtTrn.mjTRN_JOINT
         )
-        act.set_to_position(kp=gains.kp_nm_per_rad, kv=gains.kv_nms_per_rad, inheritrange=True)
+        if motors:
+            act.set_to_motor()
+            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+            act.ctrlrange = [-gains.force_limit_nm, gains.force_limit_nm]
+        else:
+            act.set_to_position(kp=gains.kp_nm_per_rad, kv=gains.kv_nms_per_rad, inheritrange=True)
         act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
         act.forcerange = [-gains.force_limit_nm, gains.force_limit_nm]
     for a, b in _EXCLUDED_PAIRS:

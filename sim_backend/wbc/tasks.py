@@ -1,0 +1,129 @@
+"""The whole-body controller's tasks as QP costs: each a desired acceleration (feed-forward plus PD on the
+error) of the paddle, a swing foot, the centre of mass, the pelvis, the centroidal angular momentum or
+the posture, with its weight."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from sim_backend.wbc.qp import InverseDynamicsQP, Task
+from sim_backend.wbc.track import TrackSample, rotation_vector
+from sim_backend.world.dimensions import GRAVITY_MPS2
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Stiffness (1/s^2) and damping (1/s) of one task's PD law."""
+
+    kp: float
+    kd: float
+
+
+@dataclass(frozen=True)
+class TaskWeights:
+    paddle_contact: float = 100.0  # from `contact_before_s` before to `contact_after_s` after a contact
+    paddle_free: float = 0.01
+    contact_before_s: float = 0.3
+    contact_after_s: float = 0.05
+    swing_foot: float = 100.0
+    com: float = 100.0
+    angular_momentum: float = 2e-4
+    pelvis: float = 0.1
+    posture: float = 0.1
+    paddle_gains: Gains = Gains(900.0, 60.0)
+    foot_gains: Gains = Gains(900.0, 60.0)
+    com_gains: Gains = Gains(100.0, 20.0)
+    pelvis_gains: Gains = Gains(100.0, 20.0)
+    posture_gains: Gains = Gains(100.0, 20.0)
+    momentum_damping_per_s: float = 10.0
+
+
+@dataclass
+class PaddleGoal:
+    """Where the paddle should be at `t_s`: position, orientation, velocity and angular velocity, with
+    accelerations fed forward."""
+
+    pos: np.ndarray
+    rot: np.ndarray
+    vel: np.ndarray
+    angvel: np.ndarray
+    acc: np.ndarray
+    angacc: np.ndarray
+
+
+def paddle_goal_of(sample: TrackSample) -> PaddleGoal:
+    return PaddleGoal(sample.paddle_pos, sample.paddle_rot, sample.paddle_vel, sample.paddle_angvel,
+                      sample.paddle_acc, sample.paddle_angacc)  # fmt: skip
+
+
+def pose_task(
+    qp: InverseDynamicsQP, data: mujoco.MjData, j: np.ndarray, jdq: np.ndarray, have, want, gains: Gains,
+    weight: float, name: str,
+) -> Task:  # fmt: skip
+    """6-D: J qacc + Jdot qd = a_ff + kp e + kd (v* - v), for (pos, rot, vel, angvel, acc, angacc) pairs."""
+    pos, rot = have
+    g_pos, g_rot, g_vel, g_w, g_acc, g_alpha = want
+    v = j @ data.qvel[qp.dofs]
+    err = np.concatenate([g_pos - pos, rotation_vector(g_rot @ rot.T)])
+    a_des = np.concatenate([g_acc, g_alpha]) + gains.kp * err + gains.kd * (np.concatenate([g_vel, g_w]) - v)
+    return Task(name, np.hstack([j, np.zeros((6, qp.nb))]), a_des - jdq, weight)
+
+
+def paddle_task(qp: InverseDynamicsQP, data: mujoco.MjData, goal: PaddleGoal, weight: float,
+                gains: Gains) -> Task:  # fmt: skip
+    site = qp.p.paddle_site_id
+    j, jdq = qp.jacobians(data, data.site_xpos[site], int(qp.model.site_bodyid[site]), dot=True)
+    have = (data.site_xpos[site].copy(), data.site_xmat[site].reshape(3, 3).copy())
+    want = (goal.pos, goal.rot, goal.vel, goal.angvel, goal.acc, goal.angacc)
+    return pose_task(qp, data, j, jdq, have, want, gains, weight, "paddle")
+
+
+def foot_task(qp: InverseDynamicsQP, data: mujoco.MjData, foot: int, pos, rot, vel, acc, weight: float,
+              gains: Gains) -> Task:  # fmt: skip
+    g = qp.foot_geoms[foot]
+    j, jdq = qp.jacobians(data, data.geom_xpos[g], int(qp.foot_bodies[foot]), dot=True)
+    have = (data.geom_xpos[g].copy(), data.geom_xmat[g].reshape(3, 3).copy())
+    want = (pos, rot, vel, np.zeros(3), acc, np.zeros(3))
+    return pose_task(qp, data, j, jdq, have, want, gains, weight, f"foot {foot}")
+
+
+def com_task(qp: InverseDynamicsQP, data: mujoco.MjData, com, com_vel, com_acc, weight: float,
+             gains: Gains) -> Task:  # fmt: skip
+    """Through the contact forces: sum f = m (a* + g), a* = a_ff + kp (c* - c) + kd (v* - v)."""
+    c, v = qp.com(data)
+    a_des = com_acc + gains.kp * (com - c) + gains.kd * (com_vel - v)
+    a = np.hstack([np.zeros((3, qp.nv)), np.tile(qp.edges, (1, 8))])
+    return Task("com", a, qp.mass * (a_des + np.array([0.0, 0.0, GRAVITY_MPS2])), weight)
+
+
+def angular_momentum_task(qp: InverseDynamicsQP, data: mujoco.MjData, corners: np.ndarray, weight: float,
+                          damping: float) -> Task:  # fmt: skip
+    """Centroidal angular momentum L damped: sum (p_c - com) x f_c = -damping L."""
+    c, _ = qp.com(data)
+    a = np.zeros((3, qp.n))
+    for k in range(8):
+        r = corners[k] - c
+        skew = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
+        a[:, qp.nv + 4 * k : qp.nv + 4 * k + 4] = skew @ qp.edges
+    return Task("angular momentum", a, -damping * qp.angular_momentum(data), weight)
+
+
+def pelvis_task(qp: InverseDynamicsQP, data: mujoco.MjData, want_rot: np.ndarray, want_w: np.ndarray,
+                weight: float, gains: Gains) -> Task:  # fmt: skip
+    j, jdq = qp.jacobians(data, data.xpos[qp.pelvis], qp.pelvis, dot=True)
+    w = j[3:] @ data.qvel[qp.dofs]
+    err = rotation_vector(want_rot @ data.xmat[qp.pelvis].reshape(3, 3).T)
+    alpha = gains.kp * err + gains.kd * (want_w - w)
+    return Task("pelvis", np.hstack([j[3:], np.zeros((3, qp.nb))]), alpha - jdq[3:], weight)
+
+
+def posture_task(qp: InverseDynamicsQP, data: mujoco.MjData, q_ref, qd_ref, qdd_ref, weight: float,
+                 gains: Gains) -> Task:  # fmt: skip
+    """The 31 hinges toward the reference: qdd* + kp (q* - q) + kd (qd* - qd)."""
+    q, qd = data.qpos[qp.p.joint_qpos], data.qvel[qp.p.joint_qvel]
+    a = np.zeros((31, qp.n))
+    a[:, 6 : qp.nv] = np.eye(31)
+    return Task("posture", a, qdd_ref + gains.kp * (q_ref - q) + gains.kd * (qd_ref - qd), weight)

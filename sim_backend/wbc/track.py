@@ -1,0 +1,165 @@
+"""A clip as the whole-body controller follows it: per frame the pose, velocity and acceleration, the
+centre of mass, the paddle's pose and motion and the feet's, placed on the floor by a yaw and a shift."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from sim_backend.skill.motion_clip import MotionClip
+from sim_backend.world import quat
+from sim_backend.world.body_world import build_body_world
+from sim_backend.world.humanoid import PlayerConfig
+
+
+def rot_z(yaw: float) -> np.ndarray:
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def quat_to_mat(q) -> np.ndarray:
+    out = np.zeros(9)
+    mujoco.mju_quat2Mat(out, np.asarray(q, float))
+    return out.reshape(3, 3)
+
+
+@dataclass
+class TrackSample:
+    """What the controller tracks at one instant (world frame)."""
+
+    qpos: np.ndarray  # (38,)
+    qvel: np.ndarray  # (37,)
+    qacc: np.ndarray  # (37,)
+    com: np.ndarray
+    com_vel: np.ndarray
+    com_acc: np.ndarray
+    paddle_pos: np.ndarray
+    paddle_rot: np.ndarray  # (3, 3)
+    paddle_vel: np.ndarray
+    paddle_acc: np.ndarray
+    paddle_angvel: np.ndarray
+    paddle_angacc: np.ndarray
+    feet_pos: np.ndarray  # (2, 3) right, left foot geom centres
+    feet_rot: np.ndarray  # (2, 3, 3)
+
+
+class ClipTrack:
+    """Forward kinematics of every frame of a clip, in the clip's frame (player 0's stance), once."""
+
+    def __init__(self, clip: MotionClip, config: PlayerConfig, kin: ClipKinematics | None = None) -> None:
+        kin = kin or ClipKinematics(config)
+        self.clip = clip
+        self.fps = float(clip.fps)
+        self.n = clip.n_frames
+        self.qpos = np.asarray(clip.qpos, float)
+        dt = 1.0 / self.fps
+        self.qvel = np.zeros((self.n, 37))
+        for f in range(self.n):
+            a, b = max(f - 1, 0), min(f + 1, self.n - 1)
+            if b > a:
+                mujoco.mj_differentiatePos(kin.model, self.qvel[f], (b - a) * dt, self.qpos[a], self.qpos[b])
+        self.qacc = np.gradient(self.qvel, dt, axis=0)
+        com, pad_pos, pad_rot, feet_pos, feet_rot = kin.frames(self.qpos)
+        self.com = com
+        self.com_vel = np.gradient(com, dt, axis=0)
+        self.com_acc = np.gradient(self.com_vel, dt, axis=0)
+        self.paddle_pos, self.paddle_rot = pad_pos, pad_rot
+        self.paddle_vel = np.gradient(pad_pos, dt, axis=0)
+        self.paddle_acc = np.gradient(self.paddle_vel, dt, axis=0)
+        # Angular velocity from consecutive rotations: w = log(R_{f+1} R_f^T) / dt (central where possible).
+        w = np.zeros((self.n, 3))
+        for f in range(self.n):
+            a, b = max(f - 1, 0), min(f + 1, self.n - 1)
+            if b > a:
+                w[f] = rotation_vector(pad_rot[b] @ pad_rot[a].T) / ((b - a) * dt)
+        self.paddle_angvel = w
+        self.paddle_angacc = np.gradient(w, dt, axis=0)
+        self.feet_pos, self.feet_rot = feet_pos, feet_rot
+        self.duration_s = (self.n - 1) / self.fps
+
+    def sample(self, t_clip_s: float, yaw: float = 0.0, shift=(0.0, 0.0, 0.0)) -> TrackSample:
+        """The clip at clip time `t_clip_s` (held before 0 and after its end), turned by `yaw` about the
+        world z axis and then shifted by `shift`."""
+        u = float(np.clip(t_clip_s * self.fps, 0.0, self.n - 1))
+        f0 = min(int(u), self.n - 2)
+        a = u - f0
+        held = t_clip_s < 0.0 or t_clip_s > self.duration_s
+
+        def lerp(x):
+            return (1 - a) * x[f0] + a * x[f0 + 1]
+
+        def moving(x):
+            return np.zeros_like(x[0]) if held else lerp(x)
+
+        rot = rot_z(yaw)
+        shift = np.asarray(shift, float)
+        qpos = lerp(self.qpos)
+        q_root = quat.mul((np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)), tuple(qpos[3:7]))
+        qpos[3:7] = np.asarray(q_root) / np.linalg.norm(q_root)
+        qpos[0:3] = rot @ qpos[0:3] + shift
+        qvel, qacc = moving(self.qvel), moving(self.qacc)
+        qvel[0:3], qacc[0:3] = rot @ qvel[0:3], rot @ qacc[0:3]  # world linear; angular is local
+        nearest = int(round(u))
+        return TrackSample(
+            qpos=qpos,
+            qvel=qvel,
+            qacc=qacc,
+            com=rot @ lerp(self.com) + shift,
+            com_vel=rot @ moving(self.com_vel),
+            com_acc=rot @ moving(self.com_acc),
+            paddle_pos=rot @ lerp(self.paddle_pos) + shift,
+            paddle_rot=rot @ self.paddle_rot[nearest],
+            paddle_vel=rot @ moving(self.paddle_vel),
+            paddle_acc=rot @ moving(self.paddle_acc),
+            paddle_angvel=rot @ moving(self.paddle_angvel),
+            paddle_angacc=rot @ moving(self.paddle_angacc),
+            feet_pos=(rot @ lerp(self.feet_pos).T).T + shift,
+            feet_rot=np.einsum("ij,fjk->fik", rot, self.feet_rot[nearest]),
+        )
+
+
+def rotation_vector(r: np.ndarray) -> np.ndarray:
+    """The axis-angle vector of rotation matrix `r` (angle in [0, pi])."""
+    cos = np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)
+    angle = float(np.arccos(cos))
+    axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    s = np.linalg.norm(axis)
+    if s < 1e-9:
+        if angle < 1e-6:
+            return np.zeros(3)
+        # Near pi: the axis from the symmetric part.
+        w, v = np.linalg.eigh((r + r.T) / 2.0)
+        return v[:, np.argmax(w)] * angle
+    return axis / s * angle
+
+
+class ClipKinematics:
+    """One scratch body world for the forward kinematics of reference poses."""
+
+    def __init__(self, config: PlayerConfig) -> None:
+        world = build_body_world([config])
+        self.model = world.model
+        self.data = mujoco.MjData(self.model)
+        self.p = world.players[0]
+        self.adr = slice(self.p.root_qpos.start, self.p.joint_qpos.stop)
+        self.pelvis = int(self.p.body_ids[0])
+        self.foot_geoms = self.p.foot_geom_ids
+
+    def frames(self, qpos: np.ndarray):
+        n = len(qpos)
+        com, pad_pos = np.zeros((n, 3)), np.zeros((n, 3))
+        pad_rot = np.zeros((n, 3, 3))
+        feet_pos, feet_rot = np.zeros((n, 2, 3)), np.zeros((n, 2, 3, 3))
+        m, d = self.model, self.data
+        for f in range(n):
+            d.qpos[self.adr] = qpos[f]
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            com[f] = d.subtree_com[self.pelvis]
+            pad_pos[f] = d.site_xpos[self.p.paddle_site_id]
+            pad_rot[f] = d.site_xmat[self.p.paddle_site_id].reshape(3, 3)
+            feet_pos[f] = d.geom_xpos[self.foot_geoms]
+            feet_rot[f] = d.geom_xmat[self.foot_geoms].reshape(2, 3, 3)
+        return com, pad_pos, pad_rot, feet_pos, feet_rot
