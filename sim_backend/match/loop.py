@@ -18,6 +18,7 @@ from sim_backend.ballistics.planner import RacketPlanner, side_sign
 from sim_backend.io.recording import Recording, make_meta
 from sim_backend.match.referee import Referee, diverged, out_of_area
 from sim_backend.match.rules import MatchScore
+from sim_backend.players.humanoid import FALL_PELVIS_Z_M
 from sim_backend.players.runtime import PlayerRuntime, make_players
 from sim_backend.settings import MatchSettings
 from sim_backend.skill.catalog import SKILL_STYLES
@@ -222,6 +223,9 @@ def simulate(settings: MatchSettings, progress: Progress | None = None) -> Recor
         if referee.in_play and bodies is not None and bodies.diverged:
             referee.void("diverged: a humanoid's state is not finite", t)
             bodies.reset()
+        if referee.in_play and bodies is not None and (fallen := bodies.fallen()):
+            # A point is decided by play, never by a fall: void it; the next point starts from the ready stance.
+            referee.void(f"fall: player {fallen[0]}'s pelvis is below {FALL_PELVIS_Z_M} m", t)
         if referee.in_play:
             pos, vel = world.ball_pos, world.ball_vel
             if diverged(pos, vel)[0]:

@@ -20,6 +20,10 @@ from sim_backend.settings import PlayerSpec
 from sim_backend.world.body_world import PADDLE_SENSOR_WIDTH, READY_KEY, build_body_world
 from sim_backend.world.humanoid import BODY_NAMES, PlayerConfig, joint_names
 
+# A humanoid whose pelvis is lower than this has fallen (the ready stance has it at 0.92 m; the deepest
+# stroke crouch in the library at 0.82 m).
+FALL_PELVIS_Z_M = 0.55
+
 
 class BodyGroup:
     """The body world of a match's humanoid players (one MjData), stepped at its own timestep."""
@@ -43,6 +47,14 @@ class BodyGroup:
         mujoco.mj_sensorPos(self.model, self.data)
         mujoco.mj_fwdVelocity(self.model, self.data)
         mujoco.mj_sensorVel(self.model, self.data)
+
+    def fallen(self) -> list[int]:
+        """The sides whose humanoid has fallen (pelvis below FALL_PELVIS_Z_M)."""
+        return [
+            side
+            for side, p in zip(self.world.sides, self.world.players, strict=True)
+            if self.data.qpos[p.root_qpos.start + 2] < FALL_PELVIS_Z_M
+        ]
 
     def paddle(self, side: int) -> PaddleCommand:
         """Pose and velocity of the paddle in the hand of the player on `side` (the body world's paddle sensors)."""

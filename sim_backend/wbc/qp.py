@@ -230,6 +230,12 @@ class InverseDynamicsQP:
         hess[np.arange(nv), np.arange(nv)] += cfg.qacc_reg
         hess[np.arange(nv, self.n), np.arange(nv, self.n)] += cfg.force_reg
         x, status = self._qp(hess, grad, a_eq, b_eq, list(blocks.values()), lo_x, hi_x)
+        if x is None and "capture" in blocks:
+            # The capture point first: the torque limits are the body's, the capture point a margin.
+            x, _ = self._qp(
+                hess, grad, a_eq, b_eq, [v for k, v in blocks.items() if k != "capture"], lo_x, hi_x
+            )
+            status = "capture point dropped" if x is not None else status
         if x is None:
             # Without the torque limits (the torques are then clipped) and the capture point.
             kept = [v for key, v in blocks.items() if key == "force"]

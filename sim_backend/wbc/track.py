@@ -48,10 +48,13 @@ class TrackSample:
 class ClipTrack:
     """Forward kinematics of every frame of a clip, in the clip's frame (player 0's stance), once."""
 
-    def __init__(self, clip: MotionClip, config: PlayerConfig, kin: ClipKinematics | None = None) -> None:
+    def __init__(self, clip: MotionClip, config: PlayerConfig, kin: ClipKinematics | None = None,
+                 speed: float = 1.0) -> None:  # fmt: skip
+        """`speed` < 1 plays the clip slower (every velocity times `speed`, every acceleration times its square)."""
         kin = kin or ClipKinematics(config)
         self.clip = clip
-        self.fps = float(clip.fps)
+        self.speed = float(speed)
+        self.fps = float(clip.fps) * self.speed
         self.n = clip.n_frames
         self.qpos = np.asarray(clip.qpos, float)
         dt = 1.0 / self.fps

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from sim_backend.world.dimensions import FLOOR, TABLE
+from sim_backend.world.dimensions import FLOOR, NET, TABLE
 from sim_backend.world.humanoid import (
     BODY_NAMES,
     FOOT_GEOMS,
@@ -24,12 +24,15 @@ from sim_backend.world.humanoid import (
     ready_pose,
     ready_root_quat,
 )
+from sim_backend.world.paddle import BLADE_GEOM
 
 # How far behind its end line each player's pelvis stands.
 STANCE_BEHIND_END_LINE_M = 0.45
 # The ready pose starts with the lowest foot point this far above the floor, so nothing starts in contact.
 FOOT_CLEARANCE_M = 0.001
 MAX_PLAYERS = 2
+# Collision bits: bodies and the floor use bit 1; a blade (bit 2) collides only with what accepts bit 2.
+PADDLE_CONTYPE = 2
 READY_KEY = "ready"
 # Per player, in sensordata: paddle position (3), quaternion (4), linear and angular velocity (3 + 3), world frame.
 PADDLE_SENSORS = (
@@ -104,6 +107,32 @@ class BodyWorld:
             if not motors:
                 ctrl[p.actuator_ids] = ready_pose(p.config)
         return ctrl
+
+
+def _add_solid_table(spec: mujoco.MjSpec) -> None:
+    """The table top, the net and its posts as solid boxes: a body that leans or falls onto the table
+    rests on it instead of passing through, and so does the blade (the ball world has its own, exact,
+    table and net)."""
+    grey = [0.2, 0.3, 0.45, 1.0]
+    half_top = TABLE.top_thickness_m / 2
+    spec.worldbody.add_geom(
+        name="table_solid", type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[TABLE.half_length_m, TABLE.half_width_m, half_top],
+        pos=[0.0, 0.0, TABLE.surface_z_m - half_top], rgba=grey, conaffinity=1 | PADDLE_CONTYPE,
+    )  # fmt: skip
+    net_half = NET.length_m(TABLE) / 2
+    spec.worldbody.add_geom(
+        name="net_solid", type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=[NET.thickness_m / 2, net_half, NET.height_m / 2],
+        pos=[0.0, 0.0, TABLE.surface_z_m + NET.height_m / 2], rgba=[0.9, 0.9, 0.9, 0.6],
+        conaffinity=1 | PADDLE_CONTYPE,
+    )  # fmt: skip
+    for sign in (-1.0, 1.0):
+        spec.worldbody.add_geom(
+            name=f"net_post_{'l' if sign < 0 else 'r'}", type=mujoco.mjtGeom.mjGEOM_CYLINDER,
+            size=[NET.post_radius_m, NET.height_m / 2, 0.0],
+            pos=[0.0, sign * net_half, TABLE.surface_z_m + NET.height_m / 2], rgba=grey,
+        )  # fmt: skip
 
 
 def _lowest_point_z(model: mujoco.MjModel, data: mujoco.MjData, box_geom_id: int) -> float:
@@ -184,6 +213,7 @@ def build_body_world(
         size=[FLOOR.length_m / 2, FLOOR.width_m / 2, 0.1],
         rgba=[0.35, 0.38, 0.42, 1.0],
     )
+    _add_solid_table(spec)
     motors = tuple(bool(m) for m in motors) if motors is not None else (False,) * len(players)
     if len(motors) != len(players):
         raise ValueError(f"motors must give one flag per player, got {list(motors)}")
@@ -197,6 +227,8 @@ def build_body_world(
             quat=(math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)),
             motors=on_motors,
         )
+        # The blade meets the solid table (a stroke can't go through it) but never its own body.
+        spec.geom(f"{player_prefix(side)}{BLADE_GEOM}").contype = PADDLE_CONTYPE
     for side in sides:
         site = f"{player_prefix(side)}paddle"
         for kind in PADDLE_SENSORS:

@@ -234,10 +234,23 @@ def test_players_stand_on_their_own_sides(worlds):
     assert data.qvel[p0.root_qvel].shape == (6,) and data.qvel[p0.joint_qvel].shape == (31,)
     assert world.model.site(p0.paddle_site_id).name == "p0_paddle"
     names = [world.model.geom(g).name for g in range(world.model.ngeom)]
+    m = world.model
+
+    def collide(a: int, b: int) -> bool:  # MuJoCo's rule for geoms of different bodies
+        return bool(m.geom_contype[a] & m.geom_conaffinity[b] or m.geom_contype[b] & m.geom_conaffinity[a])
+
     paddle_geoms = [g for g, name in enumerate(names) if name.endswith(("blade", "handle"))]
-    assert paddle_geoms and all(
-        world.model.geom_contype[g] == 0 and world.model.geom_conaffinity[g] == 0 for g in paddle_geoms
+    body_geoms = [
+        g for g in range(m.ngeom) if m.geom_bodyid[g] != 0 and g not in paddle_geoms and m.geom_contype[g]
+    ]
+    fixed = {names[g]: g for g in range(m.ngeom) if m.geom_bodyid[g] == 0}
+    # The paddle never touches a body or the floor; the blade meets the solid table and net.
+    assert paddle_geoms and not any(
+        collide(g, b) for g in paddle_geoms for b in [*body_geoms, fixed["floor"]]
     )
+    blades = [g for g in paddle_geoms if names[g].endswith("blade")]
+    assert all(collide(g, fixed[n]) for g in blades for n in ("table_solid", "net_solid"))
+    assert all(collide(b, fixed["table_solid"]) for b in body_geoms)
 
 
 def test_gains_scale_with_height_so_other_sizes_stand_too():

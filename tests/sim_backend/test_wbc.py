@@ -1,0 +1,125 @@
+"""The whole-body controller keeps its promises: no external wrench on the body, contact forces in their
+friction pyramids, torques within the motors' limits; it stands and plays a push to the clip's paddle;
+steps land where planned; a QP without a solution holds the body and says so instead of raising."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from sim_backend.skill.motion_clip import load_clip
+from sim_backend.wbc.balance import BalancePlan
+from sim_backend.wbc.body import BodyController, Command
+from sim_backend.wbc.clip_play import play_clip
+from sim_backend.wbc.footsteps import FootStep, StepTiming, plan_steps, steps_needed
+from sim_backend.wbc.qp import convex_hull, polygon_halfplanes, pyramid
+from sim_backend.wbc.track import ClipTrack
+from sim_backend.world.body_world import READY_KEY, build_body_world
+from sim_backend.world.humanoid import PlayerConfig, joint_gains
+
+MOTIONS = Path(__file__).resolve().parents[2] / "presets" / "motions"
+MU = 0.8
+
+
+def test_pyramid_edges_and_support_polygon_by_hand() -> None:
+    e = pyramid(MU)
+    # Every edge has unit normal part and tangential part mu along one axis: |f_t| <= mu f_n for any mix.
+    assert np.allclose(e[2], 1.0) and np.allclose(np.abs(e[0]) + np.abs(e[1]), MU)
+    square = np.array([[0, 0], [1, 0], [1, 1], [0, 1], [0.5, 0.5]], float)
+    hull = convex_hull(square)
+    assert len(hull) == 4  # the inner point is not on the hull
+    normals, offsets = polygon_halfplanes(hull, 0.1)
+    inside, outside = np.array([0.5, 0.5]), np.array([0.95, 0.5])  # 0.05 from an edge: outside the margin
+    assert np.all(normals @ inside <= offsets) and not np.all(normals @ outside <= offsets)
+
+
+def test_standing_balances_a_35_newton_push_with_zero_external_wrench() -> None:
+    # The ready stance under ASE's PD gains topples at a 35 N push (../shared/FACTS.md); this one stands.
+    world = build_body_world([PlayerConfig()], motors=[True])
+    m, p = world.model, world.players[0]
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
+    body = BodyController(m, p)
+    ready = ClipTrack(load_clip(MOTIONS / "ready.npz"), PlayerConfig())
+    limits = np.array([g.force_limit_nm for g in joint_gains(p.config)])
+    edges = pyramid(body.qp.cfg.friction)
+    for _ in range(int(2.0 / m.opt.timestep)):
+        t = float(d.time)
+        log = body.step(t, d, Command(ready.sample(0.0)))
+        sol = log.solution
+        assert log.status == "ok"
+        # Floating-base rows: M qacc + h = Jc^T f exactly, with f the feet's forces only.
+        assert np.max(np.abs(sol.root_residual)) < 1e-6
+        assert np.all(sol.beta >= -1e-9)
+        f = sol.forces
+        assert np.allclose(f, (np.kron(np.eye(8), edges) @ sol.beta).reshape(8, 3))  # pyramid edges only
+        assert np.all(np.hypot(f[:, 0], f[:, 1]) <= MU * f[:, 2] + 1e-6)
+        assert np.all(np.abs(d.ctrl[p.actuator_ids]) <= limits + 1e-9)
+        d.xfrc_applied[body.qp.pelvis] = [35.0, 0, 0, 0, 0, 0] if 0.5 <= t < 0.6 else 0.0
+        mujoco.mj_step(m, d)
+    assert d.qpos[p.root_qpos.start + 2] > 0.85  # still standing
+
+
+@pytest.mark.parametrize("name", ["forehand_push_00", "backhand_push_00", "backhand_drive_00"])
+def test_clips_are_played_to_the_clips_paddle_at_the_contact_step(name: str) -> None:
+    # The pushes from 10 cm further back than authored: there their thighs are 2-7 cm inside the table.
+    shift = (-0.1, 0.0, 0.0) if "push" in name else (0.0, 0.0, 0.0)
+    result = play_clip(load_clip(MOTIONS / f"{name}.npz"), shift=shift)
+    assert not result.fell and result.foot_slide_m < 0.02
+    assert result.max_root_residual < 1e-6 and result.max_cone_violation_n < 1e-4
+    # Targets of the "Humanoids that rally" issue: pushes 0.5 cm / 1 deg, drives 1.5 cm / 2.5 deg / 0.25 m/s.
+    if "push" in name:
+        assert result.paddle_error_m < 0.005 and result.face_error_deg < 1.0
+    else:
+        assert (
+            result.paddle_error_m < 0.015 and result.face_error_deg < 2.5 and result.velocity_error_mps < 0.25
+        )
+
+
+def test_steps_go_lead_foot_first_and_end_before_they_are_needed() -> None:
+    feet = np.array([[-1.68, -0.157, 0.03], [-1.68, 0.157, 0.03]])  # right, left
+    right = feet + [0.0, -0.3, 0.0]
+    assert steps_needed(feet, right) == [0, 1]  # a move to the right: the right foot first
+    assert steps_needed(feet, feet + [0.0, 0.3, 0.0]) == [1, 0]
+    timing = StepTiming()
+    steps = plan_steps(feet, right, t_done_s=2.0, t_now_s=0.0, timing=timing)
+    assert steps[-1].t_land_s == pytest.approx(2.0 - timing.settle_s)
+    assert steps[1].t_lift_s == pytest.approx(steps[0].t_land_s + timing.shift_s)
+    assert plan_steps(feet, right, t_done_s=0.5, t_now_s=0.0, timing=timing) is None  # no time for two steps
+    s = steps[0]
+    start, mid, end = (s.sample(t)[0] for t in (s.t_lift_s, 0.5 * (s.t_lift_s + s.t_land_s), s.t_land_s))
+    assert np.allclose(start, feet[0]) and np.allclose(end, right[0])
+    assert mid[2] == pytest.approx(feet[0, 2] + timing.lift_m)  # the bump's top halfway
+    assert np.allclose(s.sample(s.t_lift_s)[1], 0.0) and np.allclose(s.sample(s.t_land_s)[1], 0.0)
+
+
+def test_the_balance_plan_is_a_pendulum_at_rest_over_its_last_support() -> None:
+    feet = np.array([[0.0, -0.15, 0.0], [0.0, 0.15, 0.0]])
+    step = FootStep(0, 0.2, 0.5, feet[0], feet[0] + [0.0, -0.3, 0.0], 0.05)
+    plan = BalancePlan(0.0, feet, [step], com_height_m=0.9, shift_s=0.1)
+    p_ref, xi_ref = plan.reference(0.35)
+    assert np.allclose(p_ref, feet[1, 0:2])  # on the stance (left) foot during the swing
+    p_end, xi_end = plan.reference(10.0)
+    assert np.allclose(p_end, [0.0, -0.15]) and np.allclose(xi_end, p_end)  # at rest between the new feet
+    # The divergent component obeys xi' = omega (xi - p) on the grid.
+    k = 30
+    dxi = (plan.xi[k + 1] - plan.xi[k]) / plan.dt
+    assert np.allclose(dxi, plan.omega * (plan.xi[k] - plan.p[k]), atol=0.05)
+
+
+def test_a_step_without_a_solution_holds_the_body_and_logs_it(monkeypatch) -> None:
+    world = build_body_world([PlayerConfig()], motors=[True])
+    m, p = world.model, world.players[0]
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
+    body = BodyController(m, p)
+    ready = ClipTrack(load_clip(MOTIONS / "ready.npz"), PlayerConfig())
+    # The solver finds nothing, with or without the limits (as daqp says of an infeasible problem).
+    monkeypatch.setattr(body.qp, "_qp", lambda *args: (None, "daqp exit flag -1"))
+    log = body.step(0.0, d, Command(ready.sample(0.0)))
+    assert log.status.startswith("no solution") and body.failures == 1
+    limits = np.array([g.force_limit_nm for g in joint_gains(p.config)])
+    assert np.all(np.isfinite(d.ctrl)) and np.all(np.abs(d.ctrl[p.actuator_ids]) <= limits)
