@@ -197,6 +197,14 @@ def test_no_self_penetration(library):
             data.qpos[:] = clip.qpos[f]
             mujoco.mj_kinematics(model, data)
             mujoco.mj_collision(model, data)
-            depth = [-c.dist for c in data.contact[: data.ncon] if floor not in (c.geom1, c.geom2)]
+            # The body against itself: the floor and the solid table are the world's (geoms of body 0);
+            # where the push clips reach into the table edge is measured in docs/wbc.md.
+            depth = [
+                -c.dist
+                for c in data.contact[: data.ncon]
+                if floor not in (c.geom1, c.geom2)
+                and model.geom_bodyid[c.geom1]
+                and model.geom_bodyid[c.geom2]
+            ]
             # Capsules stand in for flesh: a graze under 1 cm is not a penetration.
             assert max(depth, default=0.0) <= 0.01, (name, f)
