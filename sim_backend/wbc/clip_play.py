@@ -68,7 +68,8 @@ def play_clip(clip: MotionClip, config: PlayerConfig = PlayerConfig(), kin: Clip
         dt_c = t - t_contact
         window = -weights.contact_before_s <= dt_c <= weights.contact_after_s
         cmd = Command(
-            track.sample(t, 0.0, shift), paddle_weight=weights.paddle_contact if window else weights.paddle_free
+            track.sample(t, 0.0, shift),
+            paddle_weight=weights.paddle_contact if window else weights.paddle_free,
         )
         log = body.step(t, d, cmd)
         statuses[log.status] = statuses.get(log.status, 0) + 1

@@ -344,10 +344,9 @@ def mirror_action_map(config: PlayerConfig) -> tuple[np.ndarray, np.ndarray]:
     return perm, sign
 
 
-# The right-hander's ready stance. The legs are placed by inverse kinematics: each ankle joint relative
-# to its hip joint in the heading frame (forward, outward, down; base units), feet flat and straight.
-# Under ASE's gains the stance is only marginally stable (docs/bodies.md): the forward offset puts
-# the centre of mass where the sag under gravity settles it mid-foot; a few mm off and it tips over.
+# The right-hander's ready stance, legs by inverse kinematics: each ankle relative to its hip in the
+# heading frame (forward, outward, down; base units), feet flat. Under ASE's gains it is only marginally
+# stable (docs/bodies.md): the forward offset puts the centre of mass mid-foot once it sags.
 _READY_PELVIS_PITCH_RAD = math.radians(15.0)
 _READY_ANKLE_FROM_HIP_M: Mapping[str, tuple[float, float, float]] = MappingProxyType(
     {"right": (0.083, 0.06, 0.79), "left": (0.083, 0.06, 0.79)}
@@ -445,8 +444,7 @@ def add_humanoid(
     motors: bool = False,
 ) -> mujoco.MjsBody:
     """Add one player under the world body: 15 bodies, free joint `{prefix}root`, 31 position actuators
-    (ASE's PD gains), or with `motors` 31 torque motors at the same torque limits (for a controller that
-    computes torques itself, such as the whole-body controller).
+    (ASE's gains), or with `motors` torque motors at the same limits (the whole-body controller's).
 
     `pos`/`quat` place the pelvis (the hip joints' midpoint). The paddle (site `{prefix}paddle`) never
     collides here: the ball lives in a separate world. Returns the pelvis body.
@@ -488,14 +486,13 @@ def add_humanoid(
         act = spec.add_actuator(
             name=f"{prefix}{j.name}", target=f"{prefix}{j.name}", trntype=mujoco.mjtTrn.mjTRN_JOINT
         )
+        limit = [-gains.force_limit_nm, gains.force_limit_nm]
         if motors:
             act.set_to_motor()
-            act.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
-            act.ctrlrange = [-gains.force_limit_nm, gains.force_limit_nm]
+            act.ctrllimited, act.ctrlrange = mujoco.mjtLimited.mjLIMITED_TRUE, limit
         else:
             act.set_to_position(kp=gains.kp_nm_per_rad, kv=gains.kv_nms_per_rad, inheritrange=True)
-        act.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
-        act.forcerange = [-gains.force_limit_nm, gains.force_limit_nm]
+        act.forcelimited, act.forcerange = mujoco.mjtLimited.mjLIMITED_TRUE, limit
     for a, b in _EXCLUDED_PAIRS:
         spec.add_exclude(bodyname1=f"{prefix}{a}", bodyname2=f"{prefix}{b}")
     mount_pos, mount_quat = _paddle_mount(s, mirror=config.handedness == "left")

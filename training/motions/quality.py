@@ -89,7 +89,8 @@ def _collision_model(pm: PlayerModel) -> mujoco.MjModel:
 
 
 def max_penetration_m(clip: MotionClip, pm: PlayerModel | None = None) -> float:
-    """Deepest contact between two of the player's geoms (the floor excluded) over the clip."""
+    """Deepest contact between two of the player's own geoms over the clip (the world's floor and solid
+    table are not the player's)."""
     pm = pm or player_model(clip.config)
     model = _collision_model(pm)
     data = mujoco.MjData(model)
@@ -100,7 +101,8 @@ def max_penetration_m(clip: MotionClip, pm: PlayerModel | None = None) -> float:
         mujoco.mj_kinematics(model, data)
         mujoco.mj_collision(model, data)
         for c in data.contact[: data.ncon]:
-            if floor not in (c.geom1, c.geom2):
+            own = model.geom_bodyid[c.geom1] and model.geom_bodyid[c.geom2]
+            if own and floor not in (c.geom1, c.geom2):
                 worst = max(worst, -float(c.dist))
     return worst
 
