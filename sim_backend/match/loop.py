@@ -60,6 +60,7 @@ class Strategies:
 
     def __init__(self, settings: MatchSettings, rng: np.random.Generator) -> None:
         context = MatchContext(ShotListQueue(settings.shots), rng)
+        self.shots = context.shots
         self.players = settings.players
         self.cooperative = settings.mode == "rally"
         self.by_player = [
@@ -78,6 +79,7 @@ class Strategies:
 
     def new_point(self) -> None:
         """A new point: listed shots handed out but never struck (the ball did not come back) go back in line."""
+        self.shots.new_point()
         for strategy in self.by_player:
             strategy.new_point()
 

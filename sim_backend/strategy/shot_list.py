@@ -22,4 +22,4 @@ class ShotListPlay:
         self.shots.played(self.player)
 
     def new_point(self) -> None:
-        self.shots.new_point()
+        """The shared queue is renewed once per point by its owner (the match), not by each player."""

@@ -11,8 +11,10 @@ import numpy as np
 
 from sim_backend.wbc import tasks as T
 from sim_backend.wbc.qp import InverseDynamicsQP, QPConfig, Solution
-from sim_backend.wbc.track import TrackSample, quat_to_mat
+from sim_backend.wbc.track import TrackSample
+from sim_backend.world.ball_world import quat_to_mat
 from sim_backend.world.body_world import PlayerIndex
+from sim_backend.world.humanoid import joint_gains
 
 
 @dataclass
@@ -65,6 +67,9 @@ class BodyController:
         self.failures = 0
         self.last: StepLog | None = None
         self.hold_qpos: np.ndarray | None = None
+        gains = joint_gains(player.config)
+        self.hold_kp = np.array([g.kp_nm_per_rad for g in gains])
+        self.hold_kd = np.array([g.kv_nms_per_rad for g in gains])
 
     def step(self, t_s: float, data: mujoco.MjData, cmd: Command) -> StepLog:
         """Solve this step's QP from the current state (mj_forward is called here) and write the torques."""
@@ -72,13 +77,12 @@ class BodyController:
         mujoco.mj_forward(self.model, data)
         qp.begin(data)
         s = cmd.sample
-        corners = np.vstack([qp.corners(data, 0), qp.corners(data, 1)])
         com = cmd.com or (s.com, s.com_vel, s.com_acc)
         root_rot = quat_to_mat(s.qpos[3:7])
         tasks = [
             T.paddle_task(qp, data, cmd.paddle or T.paddle_goal_of(s), cmd.paddle_weight, w.paddle_gains),
             T.com_task(qp, data, *com, w.com, w.com_gains),
-            T.angular_momentum_task(qp, data, corners, w.angular_momentum, w.momentum_damping_per_s),
+            T.angular_momentum_task(qp, data, w.angular_momentum, w.momentum_damping_per_s),
             T.pelvis_task(qp, data, root_rot, root_rot @ s.qvel[3:6], w.pelvis, w.pelvis_gains),
             T.posture_task(qp, data, s.qpos[7:], s.qvel[6:], s.qacc[6:], w.posture, w.posture_gains),
         ]
@@ -100,12 +104,9 @@ class BodyController:
 
     def safe_hold(self, data: mujoco.MjData) -> np.ndarray:
         """Joint torques that hold the present pose stiffly (PD at ASE's gains), within the limits."""
-        from sim_backend.world.humanoid import joint_gains
-
-        gains = joint_gains(self.p.config)
-        kp = np.array([g.kp_nm_per_rad for g in gains])
-        kd = np.array([g.kv_nms_per_rad for g in gains])
         q, qd = data.qpos[self.p.joint_qpos], data.qvel[self.p.joint_qvel]
         if self.hold_qpos is None:
             self.hold_qpos = q.copy()
-        return np.clip(kp * (self.hold_qpos - q) - kd * qd, -self.qp.limits, self.qp.limits)
+        return np.clip(
+            self.hold_kp * (self.hold_qpos - q) - self.hold_kd * qd, -self.qp.limits, self.qp.limits
+        )

@@ -136,7 +136,10 @@ class InverseDynamicsQP:
         self._full_m = np.zeros((model.nv, model.nv))
         self._jp = np.zeros((3, model.nv))
         self._jr = np.zeros((3, model.nv))
-        self._warm: np.ndarray | None = None
+        # beta -> the 8 corner forces (24, 32), and -> their sum (3, 32): the same every step.
+        self.e_block = np.kron(np.eye(8), self.edges)
+        self.force_sum = np.tile(self.edges, (1, 8))
+        self.corner_pos = np.zeros((8, 3))
         assert FOOT_GEOMS == ("right_foot", "left_foot")
 
     # -- kinematic quantities --------------------------------------------------------------------------
@@ -157,8 +160,10 @@ class InverseDynamicsQP:
         return data.geom_xpos[g] + self.corner_local @ data.geom_xmat[g].reshape(3, 3).T
 
     def begin(self, data: mujoco.MjData) -> None:
-        """Once per step after mj_forward: the subtree velocities and momenta (mj_forward leaves them out)."""
+        """Once per step after mj_forward: the subtree velocities and momenta (mj_forward leaves them
+        out) and the sole corners (`corner_pos`, right foot's first)."""
         mujoco.mj_subtreeVel(self.model, data)
+        self.corner_pos = np.vstack([self.corners(data, 0), self.corners(data, 1)])
 
     def com(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """Centre of mass and its velocity (after `begin`)."""
@@ -173,23 +178,19 @@ class InverseDynamicsQP:
     def solve(
         self, data: mujoco.MjData, planted: tuple[bool, bool], tasks: list[Task], capture: bool = True
     ) -> Solution:
-        """Torques for this step. `planted`: right, left foot on the floor. `tasks`: costs on x."""
+        """Torques for this step (after `begin`). `planted`: right, left foot on the floor. `tasks`: costs on x."""
         m, d, cfg = self.model, data, self.cfg
         mujoco.mj_fullM(m, d, self._full_m)
         mass_matrix = self._full_m[self.dofs, self.dofs]
         h = d.qfrc_bias[self.dofs] - d.qfrc_passive[self.dofs]
         nv, nb = self.nv, self.nb
-        corner_pos = np.zeros((8, 3))
+        corner_pos = self.corner_pos
         jc = np.zeros((24, nv))  # corner linear Jacobians
-        for foot in (0, 1):
-            pts = self.corners(d, foot)
-            for k in range(CORNERS_PER_FOOT):
-                c = foot * CORNERS_PER_FOOT + k
-                corner_pos[c] = pts[k]
-                mujoco.mj_jac(m, d, self._jp, None, pts[k], self.foot_bodies[foot])
-                jc[3 * c : 3 * c + 3] = self._jp[:, self.dofs]
+        for c in range(8):
+            mujoco.mj_jac(m, d, self._jp, None, corner_pos[c], self.foot_bodies[c // CORNERS_PER_FOOT])
+            jc[3 * c : 3 * c + 3] = self._jp[:, self.dofs]
         # Generalised contact force = Jc^T f, f_c = E beta_c: the map from beta, (37, 32).
-        e_block = np.kron(np.eye(8), self.edges)  # (24, 32)
+        e_block = self.e_block
         jc_e = jc.T @ e_block
         rows_eq, b_eq = [np.hstack([mass_matrix[0:6], -jc_e[0:6]])], [-h[0:6]]
         for foot in (0, 1):
@@ -262,7 +263,7 @@ class InverseDynamicsQP:
         cp0 = com[0:2] + vel[0:2] * (t + 1.0 / omega)
         normals, offsets = polygon_halfplanes(convex_hull(corners[:, 0:2]), cfg.capture_margin_m)
         # a_xy = (sum of forces)_xy / m: the x, y rows of the edges summed over corners.
-        force_xy = np.tile(self.edges[0:2], (1, 8)) / self.mass  # (2, 32)
+        force_xy = self.force_sum[0:2] / self.mass  # (2, 32)
         row = np.zeros((len(normals), self.n))
         row[:, self.nv :] = k * normals @ force_xy
         return row, np.full(len(normals), -BIG), offsets - normals @ cp0

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from sim_backend.wbc.qp import InverseDynamicsQP, Task
+from sim_backend.wbc.qp import InverseDynamicsQP, Task, skew
 from sim_backend.wbc.track import TrackSample, rotation_vector
 from sim_backend.world.dimensions import GRAVITY_MPS2
 
@@ -95,19 +95,16 @@ def com_task(qp: InverseDynamicsQP, data: mujoco.MjData, com, com_vel, com_acc, 
     """Through the contact forces: sum f = m (a* + g), a* = a_ff + kp (c* - c) + kd (v* - v)."""
     c, v = qp.com(data)
     a_des = com_acc + gains.kp * (com - c) + gains.kd * (com_vel - v)
-    a = np.hstack([np.zeros((3, qp.nv)), np.tile(qp.edges, (1, 8))])
+    a = np.hstack([np.zeros((3, qp.nv)), qp.force_sum])
     return Task("com", a, qp.mass * (a_des + np.array([0.0, 0.0, GRAVITY_MPS2])), weight)
 
 
-def angular_momentum_task(qp: InverseDynamicsQP, data: mujoco.MjData, corners: np.ndarray, weight: float,
-                          damping: float) -> Task:  # fmt: skip
-    """Centroidal angular momentum L damped: sum (p_c - com) x f_c = -damping L."""
+def angular_momentum_task(qp: InverseDynamicsQP, data: mujoco.MjData, weight: float, damping: float) -> Task:
+    """Centroidal angular momentum L damped: sum (p_c - com) x f_c = -damping L (corners from `qp.begin`)."""
     c, _ = qp.com(data)
     a = np.zeros((3, qp.n))
     for k in range(8):
-        r = corners[k] - c
-        skew = np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
-        a[:, qp.nv + 4 * k : qp.nv + 4 * k + 4] = skew @ qp.edges
+        a[:, qp.nv + 4 * k : qp.nv + 4 * k + 4] = skew(qp.corner_pos[k] - c) @ qp.edges
     return Task("angular momentum", a, -damping * qp.angular_momentum(data), weight)
 
 

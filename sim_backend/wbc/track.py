@@ -9,20 +9,9 @@ import mujoco
 import numpy as np
 
 from sim_backend.skill.motion_clip import MotionClip
+from sim_backend.skill.reference import ReferenceKinematics, rot_z
 from sim_backend.world import quat
-from sim_backend.world.body_world import build_body_world
 from sim_backend.world.humanoid import PlayerConfig
-
-
-def rot_z(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def quat_to_mat(q) -> np.ndarray:
-    out = np.zeros(9)
-    mujoco.mju_quat2Mat(out, np.asarray(q, float))
-    return out.reshape(3, 3)
 
 
 @dataclass
@@ -138,15 +127,11 @@ def rotation_vector(r: np.ndarray) -> np.ndarray:
     return axis / s * angle
 
 
-class ClipKinematics:
-    """One scratch body world for the forward kinematics of reference poses."""
+class ClipKinematics(ReferenceKinematics):
+    """The reference's scratch body world, reading also the CoM, the paddle's frame and the feet."""
 
     def __init__(self, config: PlayerConfig) -> None:
-        world = build_body_world([config])
-        self.model = world.model
-        self.data = mujoco.MjData(self.model)
-        self.p = world.players[0]
-        self.adr = slice(self.p.root_qpos.start, self.p.joint_qpos.stop)
+        super().__init__(config)
         self.pelvis = int(self.p.body_ids[0])
         self.foot_geoms = self.p.foot_geom_ids
 
