@@ -94,11 +94,14 @@ def run_drill(
     target_y_m: tuple[float, float] = (-0.55, 0.55),
     skills: tuple[str, ...] = SKILLS,
     progress: Callable[[int], None] | None = None,
+    motors: bool = False,
 ) -> DrillResult:
-    """Launch `n_balls` balls in episodes (see the module docstring) and return what happened to each."""
+    """Launch `n_balls` balls in episodes (see the module docstring) and return what happened to each.
+
+    `motors`: the body on torque motors (for the whole-body controller) instead of PD actuators."""
     rng = np.random.default_rng(seed)
     launcher = BallLauncher(0, launch, physics)
-    group = BodyGroup([config], [0])
+    group = BodyGroup([config], [0], motors=[motors])
     controller = make_controller(group, physics)
     world = BallWorld(1, n_paddles=1, physics=physics)
     body_dt = group.dt_s

@@ -28,8 +28,11 @@ FALL_PELVIS_Z_M = 0.55
 class BodyGroup:
     """The body world of a match's humanoid players (one MjData), stepped at its own timestep."""
 
-    def __init__(self, configs: Sequence[PlayerConfig], sides: Sequence[int]) -> None:
-        self.world = build_body_world(configs, sides=sides)
+    def __init__(
+        self, configs: Sequence[PlayerConfig], sides: Sequence[int], motors: Sequence[bool] | None = None
+    ) -> None:
+        """`motors[i]`: player i on torque motors (the whole-body controller) instead of PD actuators."""
+        self.world = build_body_world(configs, sides=sides, motors=motors)
         self.model = self.world.model
         self.data = mujoco.MjData(self.model)
         mujoco.mj_resetDataKeyframe(self.model, self.data, self.model.key(READY_KEY).id)

@@ -4,6 +4,7 @@ QP turns them into torques, and a step without a solution holds the body safely 
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
@@ -37,6 +38,8 @@ class Command:
     paddle_weight: float = 0.01
     swing: dict[int, SwingGoal] = field(default_factory=dict)
     com: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # pos, vel, acc (None: the sample's)
+    # The balance plan, if any: (measured CoM, its velocity) -> (pos, vel, acc) goal, called after begin().
+    com_plan: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
 
 
 @dataclass
@@ -74,10 +77,16 @@ class BodyController:
     def step(self, t_s: float, data: mujoco.MjData, cmd: Command) -> StepLog:
         """Solve this step's QP from the current state (mj_forward is called here) and write the torques."""
         qp, w = self.qp, self.w
+        if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+            # A diverged state (the match voids the point): no QP on NaN (the solver would not return).
+            data.ctrl[self.p.actuator_ids] = 0.0
+            self.failures += 1
+            self.last = StepLog(t_s, "no solution (the state is not finite)", self.qp.empty())
+            return self.last
         mujoco.mj_forward(self.model, data)
         qp.begin(data)
         s = cmd.sample
-        com = cmd.com or (s.com, s.com_vel, s.com_acc)
+        com = cmd.com_plan(*qp.com(data)) if cmd.com_plan else (cmd.com or (s.com, s.com_vel, s.com_acc))
         root_rot = quat_to_mat(s.qpos[3:7])
         tasks = [
             T.paddle_task(qp, data, cmd.paddle or T.paddle_goal_of(s), cmd.paddle_weight, w.paddle_gains),

@@ -251,6 +251,11 @@ class InverseDynamicsQP:
         residual = mass_matrix[0:6] @ qacc + h[0:6] - jc_e[0:6] @ beta
         return Solution(qacc, beta, tau, forces, corner_pos, status, residual)
 
+    def empty(self) -> Solution:
+        """A solution of zeros (for a step that solved nothing)."""
+        return Solution(np.zeros(self.nv), np.zeros(self.nb), np.zeros(len(self.limits)), np.zeros((8, 3)),
+                        self.corner_pos.copy(), "no solution")  # fmt: skip
+
     def _capture_rows(self, d: mujoco.MjData, corners: np.ndarray):
         """Capture point `capture_horizon_s` ahead, as a function of the CoM acceleration a = F/m - g:
         cp = c + v T + a T^2 / 2 + (v + a T) / omega, inside the support polygon shrunk by the margin."""

@@ -1,0 +1,96 @@
+"""Which stroke to play at a ball, chosen for the feet: of the skill's variations and the ball's strikable
+instants, the one whose stance the feet can reach in the time (sim_backend.wbc.stance), so that what
+the steps cannot do (the stance residual, which the arm must reach) is smallest; then the foot travel,
+the contact-height mismatch (the clips keep their contact height) and a late start.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim_backend.ballistics.flight import BallState
+from sim_backend.skill.ball_control import BallControl, StrokeChoice, choose_skill
+from sim_backend.skill.catalog import check_skill
+from sim_backend.skill.reference import Placement, Stroke, rot_z
+from sim_backend.wbc.footsteps import StepTiming
+from sim_backend.wbc.stance import reach_steps
+
+
+@dataclass(frozen=True)
+class ChoiceCosts:
+    residual: float = 4.0  # per metre of stance the steps cannot reach (the larger foot's)
+    travel: float = 0.3  # per metre the feet travel
+    height: float = 2.0  # per metre of contact-height mismatch
+    late: float = 1.0  # per second the clip starts late (part-way)
+    max_residual_m: float = 0.35  # beyond this the commanded skill gives way to another
+    state_stride: int = 2  # every this-many predicted ball states are tried
+
+
+@dataclass
+class StanceChoice:
+    choice: StrokeChoice
+    feet_goal: np.ndarray  # the clip's soles at its first frame, placed (2, 3)
+    residual_m: float
+    cost: float
+
+
+class StanceChooser:
+    def __init__(self, control: BallControl, feet0: dict[int, np.ndarray], timing: StepTiming,
+                 steps_before_contact_s: float, costs: ChoiceCosts = ChoiceCosts()) -> None:  # fmt: skip
+        """`feet0[id(stroke)]`: (2, 3) the stroke clip's soles at its first frame, clip frame."""
+        self.control = control
+        self.feet0 = feet0
+        self.timing = timing
+        self.before = steps_before_contact_s
+        self.costs = costs
+
+    def _best(self, states: Sequence[BallState], now_s: float, facing_yaw: float, feet_now: np.ndarray,
+              t_free_s: float, skill: str | None, lateral_sign: float, body_xy) -> StanceChoice | None:  # fmt: skip
+        k, limits = self.costs, self.control.config
+        rot = rot_z(facing_yaw)
+        best: StanceChoice | None = None
+        body = np.array([body_xy[0], body_xy[1], 0.0])
+        for s in states[:: k.state_stride]:
+            b = np.asarray(s.pos, float)
+            sk = skill or choose_skill(rot.T @ (b - body), lateral_sign)
+            for stroke in self.control.library.strokes[sk]:
+                lead = s.t_s - now_s - stroke.contact_s
+                if lead < -limits.max_late_s:
+                    continue
+                c = rot @ stroke.contact_pos
+                shift = np.array([b[0] - c[0], b[1] - c[1], 0.0])
+                goal = self.feet0[id(stroke)] @ rot.T + shift
+                _, end = reach_steps(feet_now, goal, t_free_s, s.t_s - self.before, facing_yaw, self.timing)
+                residual = float(np.max(np.linalg.norm((end - goal)[:, 0:2], axis=1)))
+                travel = float(np.sum(np.linalg.norm((end - feet_now)[:, 0:2], axis=1)))
+                cost = (k.residual * residual + k.travel * travel + k.height * abs(b[2] - c[2])
+                        + k.late * max(-lead, 0.0))  # fmt: skip
+                if best is None or cost < best.cost:
+                    choice = StrokeChoice(sk, stroke, s.t_s, s, facing_yaw, shift, None)
+                    best = StanceChoice(choice, goal, residual, cost)
+        return best
+
+    def choose(self, states: Sequence[BallState], now_s: float, facing_yaw: float, feet_now: np.ndarray,
+               t_free_s: float, target_xy, skill: str | None, lateral_sign: float, body_xy) -> StanceChoice | None:  # fmt: skip
+        """The stroke for one of `states` (the commanded `skill`'s, unless its best leaves more than
+        `max_residual_m` to the arm and another skill's does better), aimed at `target_xy` with a small
+        yaw of the whole stroke (`BallControl`'s aim)."""
+        if skill is not None:
+            check_skill(skill)
+        best = self._best(states, now_s, facing_yaw, feet_now, t_free_s, skill, lateral_sign, body_xy)
+        if skill is not None and (best is None or best.residual_m > self.costs.max_residual_m):
+            other = self._best(states, now_s, facing_yaw, feet_now, t_free_s, None, lateral_sign, body_xy)
+            if other is not None and (best is None or other.cost < best.cost):
+                best = other
+        if best is None:
+            return None
+        ch = best.choice
+        stroke: Stroke = ch.stroke
+        yaw, landing = self.control._aim(stroke, ch.ball, facing_yaw, target_xy)
+        shift = Placement.at_contact(stroke, ch.t_contact_s, np.asarray(ch.ball.pos), yaw).shift
+        aimed = StrokeChoice(ch.skill, stroke, ch.t_contact_s, ch.ball, yaw, shift, landing)
+        rot = rot_z(yaw)
+        return StanceChoice(aimed, self.feet0[id(stroke)] @ rot.T + shift, best.residual_m, best.cost)

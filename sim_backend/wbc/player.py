@@ -1,0 +1,400 @@
+"""A humanoid that plays balls on the whole-body controller.
+
+Per incoming ball: the analytic ball control (sim_backend.skill.ball_control) picks the stroke (skill,
+variation, contact time, where on the floor the clip goes so that its paddle meets the ball, a small aim
+yaw); the racket planner picks the face that sends the ball to the target with that stroke's swing
+(`RacketPlanner.face_for_swing`); the footstep layer (sim_backend.wbc.stance) steps toward the stroke's
+stance, landed 0.3 s before the contact, with the balance plan (sim_backend.wbc.balance) carrying the
+centre of mass over the steps. The body follows the clip's posture where its feet are; from 0.3 s before
+the contact the paddle task aims at the planner's point, face and the clip's swing. After the stroke
+the player goes back to its ready stance at home. Every body step is one QP (sim_backend.wbc.body).
+
+The interface is the skill controller's (reset, act, plan, serve_toss, plan_serve, can_replan), so
+`HumanoidRuntime` and the drill run either.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from sim_backend.ballistics.flight import BallState, predict
+from sim_backend.skill.ball_control import (
+    BallControl,
+    BallControlLimits,
+    StrokeChoice,
+    far_half_centre,
+)
+from sim_backend.skill.reference import Stroke, StrokeLibrary, rot_z
+from sim_backend.wbc import tasks as T
+from sim_backend.wbc.balance import BalancePlan
+from sim_backend.wbc.choice import StanceChooser
+from sim_backend.wbc.body import BodyController, Command, StepLog, SwingGoal
+from sim_backend.wbc.footsteps import FootStep, StepTiming
+from sim_backend.wbc.stance import paced_library, reach_steps
+from sim_backend.wbc.track import ClipKinematics, ClipTrack, TrackSample
+from sim_backend.world.body_world import PlayerIndex
+from sim_backend.world.dimensions import BALL, PADDLE, TABLE
+
+
+@dataclass(frozen=True)
+class WbcPlayerConfig:
+    # Strokes slowed to what the body can follow through (docs/wbc.md): the forehand drive's follow-through
+    # needs more hip torque than the motors have at its authored pace; the smash does not stand at it.
+    paces: tuple[tuple[str, float], ...] = (("forehand_drive", 0.85), ("forehand_smash", 0.65))
+    limits: BallControlLimits = BallControlLimits(
+        max_shift_m=0.9, max_shift_speed_mps=3.0, max_aim_yaw_rad=0.15, max_late_s=0.15
+    )
+    timing: StepTiming = StepTiming(shift_s=0.1, swing_s=0.27, settle_s=0.05, min_move_m=0.05, max_step_m=0.4)
+    steps_before_contact_s: float = 0.3  # feet planted from this long before a contact
+    blend_s: float = 0.25  # posture blend into a new stroke (shorter when the stroke starts sooner)
+    recover_after_s: float = 0.15  # after a stroke clip ends, back to the ready stance
+    recover_blend_s: float = 0.5
+    recover_home: bool = True  # step back toward the home stance after a stroke
+    # How close to the table (toward the net, m) a stroke clip may be placed beyond where it was
+    # authored: the push clips' thighs are inside the table's edge there.
+    max_forward_shift_m: tuple[tuple[str, float], ...] = (("forehand_push", -0.1), ("backhand_push", -0.1))
+    com_drop_per_m: float = 0.5  # lower the CoM this much per metre of extra front-back stagger
+    weights: T.TaskWeights = T.TaskWeights()
+
+
+@dataclass
+class Segment:
+    """What the body follows: a clip placed on the floor, from `t0_s` (clip time 0)."""
+
+    track: ClipTrack
+    t0_s: float
+    yaw: float
+    shift: np.ndarray
+    com_offset: np.ndarray  # where the feet are against where the clip has them (x, y, 0)
+    hold: bool = False  # the ready stance: the clip's first frame, held
+    choice: StrokeChoice | None = None
+    t_contact_s: float = math.nan
+    paddle_shift: np.ndarray = field(default_factory=lambda: np.zeros(3))  # window goal minus clip paddle
+    face_turn: np.ndarray = field(default_factory=lambda: np.eye(3))
+    n_steps: int = 0
+    clip_feet: np.ndarray | None = None  # the clip's soles at its first frame, placed
+    logged: bool = False
+
+    def sample(self, t_s: float) -> TrackSample:
+        s = self.track.sample(0.0 if self.hold else t_s - self.t0_s, self.yaw, self.shift)
+        s.com = s.com + self.com_offset
+        return s
+
+    @property
+    def end_s(self) -> float:
+        return math.inf if self.hold else self.t0_s + self.track.duration_s
+
+
+def _lerp_sample(a: TrackSample, b: TrackSample, w: float) -> TrackSample:
+    """Posture, pelvis and CoM from `a` (frozen) toward `b` by the smooth weight of `w` in [0, 1]."""
+    w = w * w * (3.0 - 2.0 * w)
+    q = (1 - w) * a.qpos + w * b.qpos
+    q[3:7] /= np.linalg.norm(q[3:7])
+    b.qpos = q
+    b.qvel = w * b.qvel
+    b.qacc = w * b.qacc
+    b.com = (1 - w) * a.com + w * b.com
+    return b
+
+
+def turn_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking unit vector `a` onto `b` (Rodrigues)."""
+    v = np.cross(a, b)
+    c = float(np.dot(a, b))
+    s = float(np.linalg.norm(v))
+    if s < 1e-9:
+        return np.eye(3) if c > 0 else -np.eye(3)
+    k = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]]) / s
+    return np.eye(3) + s * k + (1 - c) * (k @ k)
+
+
+class WholeBodyPlayer:
+    """One humanoid of a body world on motor actuators, playing balls with the whole-body controller."""
+
+    def __init__(self, model: mujoco.MjModel, player: PlayerIndex, library: StrokeLibrary, physics, side: int,
+                 facing_yaw: float, config: WbcPlayerConfig = WbcPlayerConfig()) -> None:  # fmt: skip
+        self.model = model
+        self.p = player
+        self.cfg = config
+        self.side = side
+        self.facing_yaw = facing_yaw
+        self.library = paced_library(library, dict(config.paces))
+        self.control = BallControl(self.library, physics, config.limits)
+        self.planner = self.control.planner
+        self.lateral_sign = -1.0 if library.config.handedness == "left" else 1.0
+        self.body = BodyController(model, player, config.weights)
+        self.kin = ClipKinematics(library.config)
+        self._tracks: dict[int, ClipTrack] = {}
+        self.ready = self.track(self.library.ready)
+        self.home = self.ready.sample(0.0, facing_yaw).feet_pos  # the ready stance's soles at home
+        self.home_rot = self.ready.sample(0.0, facing_yaw).feet_rot  # flat, facing the net: a swing foot's
+        ready0 = self.ready.sample(0.0, facing_yaw)
+        self.root_from_feet = ready0.qpos[0:3] - ready0.feet_pos.mean(axis=0)
+        self.forward_limit = dict(config.max_forward_shift_m)
+        feet0 = {id(st): self.track(st).feet_pos[0] for ss in self.library.strokes.values() for st in ss}
+        self.chooser = StanceChooser(self.control, feet0, config.timing, config.steps_before_contact_s)
+        self.segment: Segment | None = None
+        self.steps: list[FootStep] = []
+        self.balance: BalancePlan | None = None
+        self.balance_end_s = -math.inf
+        self.blend: tuple[TrackSample, float, float] | None = None  # from, start, duration
+        self.last_sample: TrackSample | None = None
+        self.last: StepLog | None = None
+        self.events: list[str] = []
+        self.serve_plan = None
+        self.contacts: list[dict] = []  # per stroke, at its planned contact step (see `_contact_quality`)
+
+    # -- pieces ------------------------------------------------------------------------------------------
+
+    def track(self, stroke: Stroke) -> ClipTrack:
+        key = id(stroke)
+        if key not in self._tracks:
+            self._tracks[key] = ClipTrack(stroke.clip, self.library.config, self.kin)
+        return self._tracks[key]
+
+    def feet_now(self, data: mujoco.MjData) -> np.ndarray:
+        return data.geom_xpos[self.body.qp.foot_geoms].copy()
+
+    def _ready_segment(self, t_s: float, feet: np.ndarray) -> Segment:
+        """The ready pose held where `feet` stand (the clip's soles centred on theirs)."""
+        centre = self.home.mean(axis=0)
+        shift = feet.mean(axis=0) - centre
+        shift[2] = 0.0
+        return Segment(self.ready, t_s, self.facing_yaw, shift, np.zeros(3), hold=True, clip_feet=self.home + shift)
+
+    def _com_drop(self, feet: np.ndarray, clip_feet: np.ndarray) -> np.ndarray:
+        """(0, 0, -dz): the centre of mass lowered where the feet stand further apart front to back than
+        the clip has them, so that the rear leg is not stretched straight (a straight leg's foot chatters
+        and slides: measured, forward steps over 0.15 m fell at the clip's height)."""
+        ahead = np.array([math.cos(self.facing_yaw), math.sin(self.facing_yaw)])
+        stagger = abs(float((feet[0, 0:2] - feet[1, 0:2]) @ ahead))
+        clip = abs(float((clip_feet[0, 0:2] - clip_feet[1, 0:2]) @ ahead))
+        return np.array([0.0, 0.0, -self.cfg.com_drop_per_m * max(0.0, stagger - clip - 0.05)])
+
+    def _planted_feet(self, t_s: float, data: mujoco.MjData) -> tuple[np.ndarray, float]:
+        """Where the feet will stand once the step in the air (if any) lands, and when."""
+        feet = self.feet_now(data)
+        t_free = t_s
+        for s in self.steps:
+            if s.t_lift_s <= t_s < s.t_land_s:
+                feet[s.foot] = s.end
+                t_free = s.t_land_s
+        return feet, t_free
+
+    def _move_to(self, t_s: float, data: mujoco.MjData, goal_feet: np.ndarray, t_done_s: float) -> np.ndarray:
+        """Replace the steps not yet lifted by steps toward `goal_feet` landing by `t_done_s`; the feet's end."""
+        kept = [s for s in self.steps if s.t_lift_s <= t_s < s.t_land_s]
+        feet, t_free = self._planted_feet(t_s, data)
+        new, end = reach_steps(feet, goal_feet, t_free, t_done_s, self.facing_yaw, self.cfg.timing)
+        self.steps = kept + new
+        if self.steps:
+            now_feet = self.feet_now(data)
+            com = data.subtree_com[self.body.qp.pelvis]
+            height = float(com[2] - np.min(now_feet[:, 2]) + 0.03)
+            self.balance = BalancePlan(t_s, now_feet, self.steps, height, self.cfg.timing.shift_s, hold_s=0.1)
+            self.balance_end_s = self.steps[-1].t_land_s + self.cfg.timing.settle_s
+        else:
+            self.balance, self.balance_end_s = None, -math.inf
+        return end
+
+    def _switch(self, t_s: float, seg: Segment, blend_s: float) -> None:
+        if self.last_sample is not None and blend_s > 0:
+            self.blend = (self.last_sample, t_s, blend_s)
+        self.segment = seg
+
+    # -- the controller interface ------------------------------------------------------------------------
+
+    def reset(self, t_s: float, data: mujoco.MjData) -> None:
+        """Stand in the ready pose where the feet are (between points)."""
+        mujoco.mj_forward(self.model, data)
+        self._data = data
+        self.steps, self.balance, self.balance_end_s = [], None, -math.inf
+        self.blend, self.last_sample = None, None
+        self.segment = self._ready_segment(t_s, self.feet_now(data))
+        self.body.hold_qpos = None
+
+    @property
+    def choice(self) -> StrokeChoice | None:
+        return None if self.segment is None else self.segment.choice
+
+    def can_replan(self, t_s: float) -> bool:
+        seg = self.segment
+        return (
+            seg is None
+            or seg.choice is None
+            or t_s < seg.t_contact_s - self.cfg.weights.contact_before_s
+            or t_s > seg.t_contact_s + 0.1
+        )
+
+    def body_xy(self, data: mujoco.MjData) -> np.ndarray:
+        """The pelvis of the ready stance where the feet stand (what ball control measures moves from)."""
+        feet, _ = self._planted_feet(float(data.time), data)
+        return (feet.mean(axis=0) + self.root_from_feet)[0:2]
+
+    def plan(self, ball: BallState, bounced: bool, target_xy, skill: str | None, now_s: float,
+             data: mujoco.MjData | None = None) -> bool:  # fmt: skip
+        """Choose and schedule the stroke for `ball` (False: no stroke reaches it)."""
+        data = data if data is not None else self._data
+        states = self.control.strikable(ball, self.side, bounced)
+        feet, t_free = self._planted_feet(now_s, data)
+        found = self.chooser.choose(states, now_s, self.facing_yaw, feet, t_free, target_xy, skill,
+                                    self.lateral_sign, self.body_xy(data))  # fmt: skip
+        if found is None:
+            return False
+        self._play(found.choice, target_xy, now_s, data)
+        return True
+
+    def _play(self, choice: StrokeChoice, target_xy, now_s: float, data: mujoco.MjData) -> None:
+        stroke = choice.stroke
+        tr = self.track(stroke)
+        shift = np.array(choice.shift, float)
+        limit = self.forward_limit.get(choice.skill)
+        if limit is not None:
+            toward = np.array([math.cos(self.facing_yaw), math.sin(self.facing_yaw), 0.0])
+            over = float(shift @ toward) - limit
+            if over > 0:
+                shift -= over * toward
+        t0 = choice.t_contact_s - stroke.contact_s
+        first = tr.sample(0.0, choice.yaw, shift)
+        t_done = choice.t_contact_s - self.cfg.steps_before_contact_s
+        end = self._move_to(now_s, data, first.feet_pos, t_done)
+        offset = (end - first.feet_pos).mean(axis=0)
+        offset[2] = 0.0
+        seg = Segment(tr, t0, choice.yaw, shift, offset, choice=choice, t_contact_s=choice.t_contact_s,
+                      n_steps=len(self.steps), clip_feet=first.feet_pos)  # fmt: skip
+        self._aim(seg, choice, target_xy)
+        self._switch(now_s, seg, float(np.clip(t0 - now_s, 0.1, self.cfg.blend_s)))
+
+    def _aim(self, seg: Segment, choice: StrokeChoice, target_xy) -> None:
+        """The contact-window goal: the clip's paddle path moved so that at the contact its centre is where
+        the face that sends the ball to the target (with the clip's swing) touches the ball."""
+        if target_xy is None:
+            target_xy = far_half_centre(self.side)
+        at = choice.ball_at_contact()
+        c = seg.track.sample(seg.t_contact_s - seg.t0_s, seg.yaw, seg.shift)
+        n_clip = c.paddle_rot[:, 2]  # the forehand face's normal
+        swing = c.paddle_vel
+        toward = n_clip if np.dot(np.asarray(at.vel) - swing, n_clip) < 0 else -n_clip
+        n, miss = self._face(at, swing, target_xy, toward)
+        face = 1.0 if np.dot(n, n_clip) > 0 else -1.0
+        if not math.isfinite(miss):
+            self.events.append(f"t={at.t_s:.3f}: no face sends the ball to {tuple(target_xy)}")
+        want = np.asarray(at.pos) - (BALL.radius_m + PADDLE.blade_half_thickness_m) * n
+        seg.paddle_shift = want - c.paddle_pos
+        seg.face_turn = turn_between(n_clip, face * n)
+
+    def _face(self, at: BallState, swing: np.ndarray, target_xy, toward: np.ndarray) -> tuple[np.ndarray, float]:
+        """The face normal (toward the ball) that sends `at` to the target with a racket moving at `swing`,
+        and the landing miss: searched from the clip's own face, then from the racket planner's shots whose
+        racket speed along their normal is nearest the swing's (flight times 0.35-1.1 s)."""
+        starts = [toward]
+        plans = []
+        for t_flight in np.linspace(0.35, 1.1, 8):
+            plan = self.planner.plan_return(at, tuple(target_xy), (float(t_flight),) * 2, max_ball_speed_mps=30.0)
+            if plan is not None:
+                n = np.asarray(plan.impact.normal)
+                plans.append((abs(float(np.dot(plan.impact.racket_vel, n)) - float(np.dot(swing, n))), n))
+        starts += [n for _, n in sorted(plans, key=lambda c: c[0])[:2]]
+        best = (np.asarray(toward, float), math.inf)
+        for n0 in starts:
+            n, miss = self.planner.face_for_swing(at, tuple(swing), tuple(target_xy), tuple(n0))
+            if miss < best[1]:
+                best = (np.asarray(n, float), miss)
+            if miss < 0.1:
+                break
+        return best
+
+    def act(self, t_s: float, data: mujoco.MjData, paddle=None) -> StepLog:
+        """One body step: this instant's command to the QP; torques written to the motors."""
+        self._data = data
+        seg = self.segment
+        if seg is None:
+            self.reset(t_s, data)
+            seg = self.segment
+        if seg.choice is not None and t_s > seg.end_s + self.cfg.recover_after_s:
+            self._recover(t_s, data)
+            seg = self.segment
+        s = seg.sample(t_s)
+        if seg.clip_feet is not None:
+            s.com = s.com + self._com_drop(self._planted_feet(t_s, data)[0], seg.clip_feet)
+        if self.blend is not None:
+            frm, t_b, dur = self.blend
+            w = (t_s - t_b) / dur
+            if w >= 1.0:
+                self.blend = None
+            else:
+                s = _lerp_sample(frm, s, max(w, 0.0))
+        self.last_sample = s
+        swing: dict[int, SwingGoal] = {}
+        planted = [True, True]
+        for st in self.steps:
+            if st.t_lift_s <= t_s < st.t_land_s:
+                pos, vel, acc = st.sample(t_s)
+                swing[st.foot] = SwingGoal(pos, self.home_rot[st.foot], vel, acc)
+                planted[st.foot] = False
+        self.steps = [st for st in self.steps if t_s < st.t_land_s]
+        w = self.cfg.weights
+        goal, weight = None, w.paddle_free
+        if seg.choice is not None and -w.contact_before_s <= t_s - seg.t_contact_s <= w.contact_after_s:
+            goal, weight = self._window_goal(s, seg), w.paddle_contact
+        com_plan = None
+        if self.balance is not None and t_s < self.balance_end_s:
+            plan, z = self.balance, (s.com[2], s.com_vel[2], s.com_acc[2])
+
+            def com_plan(c, v, plan=plan, z=z, t=t_s):
+                a = plan.com_acceleration(t, c, v)
+                return (np.array([c[0], c[1], z[0]]), np.array([v[0], v[1], z[1]]), np.array([a[0], a[1], z[2]]))
+
+        cmd = Command(s, tuple(planted), goal, weight, swing, None, com_plan)
+        if goal is not None and not seg.logged and t_s >= seg.t_contact_s - 0.5 * self.model.opt.timestep:
+            seg.logged = True
+            self.contacts.append(self._contact_quality(t_s, data, seg, goal))
+        self.last = self.body.step(t_s, data, cmd)
+        if self.last.status.startswith("no solution"):
+            self.events.append(f"t={t_s:.3f}: {self.last.status}; safe hold")
+        return self.last
+
+    def _contact_quality(self, t_s: float, data: mujoco.MjData, seg: Segment, goal: T.PaddleGoal) -> dict:
+        """The paddle against its goal at the planned contact step (what decides where the ball goes)."""
+        mujoco.mj_forward(self.model, data)
+        site = self.p.paddle_site_id
+        vel = np.zeros(6)
+        mujoco.mj_objectVelocity(self.model, data, mujoco.mjtObj.mjOBJ_SITE, site, vel, 0)
+        have_n = data.site_xmat[site].reshape(3, 3)[:, 2]
+        cos = float(np.clip(have_n @ goal.rot[:, 2], -1.0, 1.0))
+        return {
+            "t_s": t_s,
+            "skill": seg.choice.skill,
+            "pos_error_m": float(np.linalg.norm(data.site_xpos[site] - goal.pos)),
+            "face_error_deg": math.degrees(math.acos(cos)),
+            "vel_error_mps": float(np.linalg.norm(vel[3:] - goal.vel)),
+            "stance_offset_m": float(np.linalg.norm(seg.com_offset)),
+            "steps": seg.n_steps,
+            "paddle_shift_m": float(np.linalg.norm(seg.paddle_shift)),
+        }
+
+    def _window_goal(self, s: TrackSample, seg: Segment) -> T.PaddleGoal:
+        r = seg.face_turn
+        return T.PaddleGoal(s.paddle_pos + seg.paddle_shift, r @ s.paddle_rot, s.paddle_vel, r @ s.paddle_angvel,
+                            s.paddle_acc, r @ s.paddle_angacc)  # fmt: skip
+
+    def _recover(self, t_s: float, data: mujoco.MjData) -> None:
+        """After a stroke: step back toward the home stance and blend into the ready pose."""
+        if self.cfg.recover_home:
+            end = self._move_to(t_s, data, self.home, t_s + 1.0)
+        else:
+            end, _ = self._planted_feet(t_s, data)
+        self._switch(t_s, self._ready_segment(t_s, end), self.cfg.recover_blend_s)
+
+    # -- serves ------------------------------------------------------------------------------------------
+
+    def serve_toss(self, toss_height_m: float, paddle_pos=None) -> tuple[float, float, float] | None:
+        return None
+
+    def plan_serve(self, strike: BallState, target_xy) -> bool:
+        return False
+

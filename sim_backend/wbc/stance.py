@@ -1,0 +1,80 @@
+"""Where the feet go for a stroke, and in what time: the strokes at the pace this body can play them, and
+the steps that move the feet toward a stroke's stance in the time a ball leaves.
+
+A stroke clip's stance is its feet at its first frame (the clips never move a planted foot). The player
+steps toward it, the lead foot first, each foot at most once per ball and at most `max_step_m`; what
+does not fit in the time is left to the arm (the stance offset: the body plays the stroke where its
+feet are, the paddle task reaches the rest in the contact window).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from sim_backend.skill.reference import Stroke, StrokeLibrary
+from sim_backend.wbc.footsteps import FootStep, StepTiming
+
+
+def paced_stroke(stroke: Stroke, pace: float) -> Stroke:
+    """`stroke` played at `pace` times its authored speed (< 1: slower; every velocity times `pace`)."""
+    if pace == 1.0:
+        return stroke
+    clip = replace(stroke.clip, fps=stroke.clip.fps * pace, paddle_vel=np.asarray(stroke.clip.paddle_vel) * pace)
+    return Stroke(clip, stroke.qvel * pace, stroke.contact_s / pace, stroke.contact_pos, stroke.contact_normal,
+                  stroke.contact_vel * pace)  # fmt: skip
+
+
+def paced_library(library: StrokeLibrary, paces: dict[str, float]) -> StrokeLibrary:
+    """The library with each skill's strokes at its pace (skills not named keep theirs)."""
+    strokes = {sk: [paced_stroke(s, paces.get(sk, 1.0)) for s in ss] for sk, ss in library.strokes.items()}
+    return StrokeLibrary(strokes, library.ready, library.config, library.footwork)
+
+
+def reach_steps(feet_now: np.ndarray, feet_goal: np.ndarray, t_start_s: float, t_done_s: float,
+                facing_yaw: float, timing: StepTiming = StepTiming(), min_width_m: float = 0.22,
+                max_forward_m: float = 0.15, max_back_m: float = 0.3, max_side_m: float = 0.35,
+                ) -> tuple[list[FootStep], np.ndarray]:  # fmt: skip
+    """Steps from `feet_now` toward `feet_goal` (2, 3: right, left sole centres) from `t_start_s`, landed
+    by `t_done_s - settle_s`: each foot that must move more than `min_move_m`, the lead foot first (the
+    right one for a move to the right), each at most `max_step_m`, as many as fit. Returns the steps and
+    where the feet end. The feet stay at least `min_width_m` apart sideways (facing frame)."""
+    feet_now = np.asarray(feet_now, float)
+    feet_goal = np.asarray(feet_goal, float)
+    way = feet_goal[:, 0:2] - feet_now[:, 0:2]
+    dist = np.linalg.norm(way, axis=1)
+    move = way.mean(axis=0)
+    lead = feet_now[:, 0:2] @ move
+    order = [int(f) for f in np.argsort(-lead) if dist[f] > timing.min_move_m]
+    per_step = timing.shift_s + timing.swing_s
+    fit = int(np.floor((t_done_s - timing.settle_s - t_start_s) / per_step + 1e-9))
+    order = order[: max(fit, 0)]
+    left = np.array([-np.sin(facing_yaw), np.cos(facing_yaw)])  # the player's left on the floor
+    ahead = np.array([np.cos(facing_yaw), np.sin(facing_yaw)])
+    where = feet_now.copy()
+    steps = []
+    t = t_start_s
+    for f in order:
+        # Each step within what this body was measured to stand (docs/wbc.md): forward steps longer than
+        # 0.15 m fell, back steps of 0.3 m and side steps of 0.35 m held.
+        fwd, side = float(way[f] @ ahead), float(way[f] @ left)
+        d = float(np.clip(fwd, -max_back_m, max_forward_m)) * ahead + float(np.clip(side, -max_side_m, max_side_m)) * left
+        n = float(np.linalg.norm(d))
+        if n > timing.max_step_m:
+            d = d * (timing.max_step_m / n)
+        end = where[f].copy()
+        end[0:2] += d
+        end[2] = feet_now[f, 2]
+        other = where[1 - f]
+        # Keep the left foot left of the right one by `min_width_m`.
+        sign = 1.0 if f == 1 else -1.0
+        gap = sign * float((end[0:2] - other[0:2]) @ left)
+        if gap < min_width_m:
+            end[0:2] += sign * (min_width_m - gap) * left
+        t_lift = t + timing.shift_s
+        t_land = t_lift + timing.swing_s
+        steps.append(FootStep(f, t_lift, t_land, where[f].copy(), end, timing.lift_m))
+        where[f] = end
+        t = t_land
+    return steps, where
