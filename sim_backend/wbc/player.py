@@ -35,7 +35,7 @@ from sim_backend.wbc.choice import StanceChooser
 from sim_backend.wbc.body import BodyController, Command, StepLog, SwingGoal
 from sim_backend.wbc.footsteps import FootStep, StepTiming
 from sim_backend.wbc.stance import paced_library, reach_steps
-from sim_backend.wbc.track import ClipKinematics, ClipTrack, TrackSample
+from sim_backend.wbc.track import ClipKinematics, ClipTrack, TrackSample, rotation_vector
 from sim_backend.world.body_world import PlayerIndex
 from sim_backend.world.dimensions import BALL, PADDLE, TABLE
 
@@ -53,6 +53,8 @@ class WbcPlayerConfig:
     blend_s: float = 0.25  # posture blend into a new stroke (shorter when the stroke starts sooner)
     recover_after_s: float = 0.15  # after a stroke clip ends, back to the ready stance
     recover_blend_s: float = 0.5
+    follow_through_pace: float = 0.6  # the clip after its contact window, this much slower
+    aim_ramp_s: float = 0.15  # the window's goal moves onto the planned contact over this long
     recover_home: bool = True  # step back toward the home stance after a stroke
     # How close to the table (toward the net, m) a stroke clip may be placed beyond where it was
     # authored: the push clips' thighs are inside the table's edge there.
@@ -77,16 +79,33 @@ class Segment:
     face_turn: np.ndarray = field(default_factory=lambda: np.eye(3))
     n_steps: int = 0
     clip_feet: np.ndarray | None = None  # the clip's soles at its first frame, placed
+    slow_from_s: float = math.inf
+    slow: float = 1.0
     logged: bool = False
 
     def sample(self, t_s: float) -> TrackSample:
-        s = self.track.sample(0.0 if self.hold else t_s - self.t0_s, self.yaw, self.shift)
+        """The clip at `t_s`; after `slow_from_s` its time runs at `slow` (the follow-through, slowed:
+        it decides nothing about the ball and its deceleration is what the hips cannot hold)."""
+        if self.hold:
+            s = self.track.sample(0.0, self.yaw, self.shift)
+        elif t_s <= self.slow_from_s:
+            s = self.track.sample(t_s - self.t0_s, self.yaw, self.shift)
+        else:
+            k = self.slow
+            s = self.track.sample(self.slow_from_s - self.t0_s + k * (t_s - self.slow_from_s), self.yaw, self.shift)
+            for name in ("qvel", "com_vel", "paddle_vel", "paddle_angvel"):
+                setattr(s, name, k * getattr(s, name))
+            for name in ("qacc", "com_acc", "paddle_acc", "paddle_angacc"):
+                setattr(s, name, k * k * getattr(s, name))
         s.com = s.com + self.com_offset
         return s
 
     @property
     def end_s(self) -> float:
-        return math.inf if self.hold else self.t0_s + self.track.duration_s
+        if self.hold:
+            return math.inf
+        end = self.t0_s + self.track.duration_s
+        return end if end <= self.slow_from_s else self.slow_from_s + (end - self.slow_from_s) / self.slow
 
 
 def _lerp_sample(a: TrackSample, b: TrackSample, w: float) -> TrackSample:
@@ -99,6 +118,19 @@ def _lerp_sample(a: TrackSample, b: TrackSample, w: float) -> TrackSample:
     b.qacc = w * b.qacc
     b.com = (1 - w) * a.com + w * b.com
     return b
+
+
+def _partial_turn(r: np.ndarray, u: float) -> np.ndarray:
+    """The rotation `u` of the way from identity to `r` (about `r`'s own axis)."""
+    if u >= 1.0:
+        return r
+    v = rotation_vector(r) * u
+    angle = float(np.linalg.norm(v))
+    if angle < 1e-9:
+        return np.eye(3)
+    k = v / angle
+    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * (kx @ kx)
 
 
 def turn_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -265,7 +297,9 @@ class WholeBodyPlayer:
         offset = (end - first.feet_pos).mean(axis=0)
         offset[2] = 0.0
         seg = Segment(tr, t0, choice.yaw, shift, offset, choice=choice, t_contact_s=choice.t_contact_s,
-                      n_steps=len(self.steps), clip_feet=first.feet_pos)  # fmt: skip
+                      n_steps=len(self.steps), clip_feet=first.feet_pos,
+                      slow_from_s=choice.t_contact_s + self.cfg.weights.contact_after_s,
+                      slow=self.cfg.follow_through_pace)  # fmt: skip
         self._aim(seg, choice, target_xy)
         self._switch(now_s, seg, float(np.clip(t0 - now_s, 0.1, self.cfg.blend_s)))
 
@@ -340,7 +374,7 @@ class WholeBodyPlayer:
         w = self.cfg.weights
         goal, weight = None, w.paddle_free
         if seg.choice is not None and -w.contact_before_s <= t_s - seg.t_contact_s <= w.contact_after_s:
-            goal, weight = self._window_goal(s, seg), w.paddle_contact
+            goal, weight = self._window_goal(t_s, s, seg), w.paddle_contact
         com_plan = None
         if self.balance is not None and t_s < self.balance_end_s:
             plan, z = self.balance, (s.com[2], s.com_vel[2], s.com_acc[2])
@@ -377,10 +411,16 @@ class WholeBodyPlayer:
             "paddle_shift_m": float(np.linalg.norm(seg.paddle_shift)),
         }
 
-    def _window_goal(self, s: TrackSample, seg: Segment) -> T.PaddleGoal:
-        r = seg.face_turn
-        return T.PaddleGoal(s.paddle_pos + seg.paddle_shift, r @ s.paddle_rot, s.paddle_vel, r @ s.paddle_angvel,
-                            s.paddle_acc, r @ s.paddle_angacc)  # fmt: skip
+    def _window_goal(self, t_s: float, s: TrackSample, seg: Segment) -> T.PaddleGoal:
+        """The clip's paddle where the feet put it (moved with the stance offset) at the window's start,
+        carried over `aim_ramp_s` onto the planner's contact (point and face) by a smooth ramp."""
+        w = self.cfg.weights
+        u = float(np.clip((t_s - seg.t_contact_s + w.contact_before_s) / self.cfg.aim_ramp_s, 0.0, 1.0))
+        u = u * u * (3.0 - 2.0 * u)
+        stance = np.array([seg.com_offset[0], seg.com_offset[1], 0.0])
+        r = _partial_turn(seg.face_turn, u)
+        return T.PaddleGoal(s.paddle_pos + (1 - u) * stance + u * seg.paddle_shift, r @ s.paddle_rot, s.paddle_vel,
+                            r @ s.paddle_angvel, s.paddle_acc, r @ s.paddle_angacc)  # fmt: skip
 
     def _recover(self, t_s: float, data: mujoco.MjData) -> None:
         """After a stroke: step back toward the home stance and blend into the ready pose."""
