@@ -73,8 +73,8 @@ def main() -> None:
     )
     ev.add_argument(
         "--controller", action="append", default=[], metavar="NAME=TRACKER[+BALL_CONTROL]",
-        help="a tracking bundle, optionally with a ball-control bundle, to evaluate (repeatable); default: the "
-        "shipped tracker with and without the shipped ball control",
+        help="a tracking bundle, optionally with a ball-control bundle, to evaluate (repeatable), or wbc (the "
+        "whole-body controller); default: the shipped tracker's rows and the whole-body controller's",
     )  # fmt: skip
     ev.add_argument("--tracker", default=None, help="the default rows' tracker (default: the shipped one)")
     ev.add_argument("--ball-control", default=None, help="the default rows' ball-control residual")

@@ -21,23 +21,23 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from sim_backend.ballistics.flight import BallState, predict
+from sim_backend.ballistics.flight import BallState
 from sim_backend.skill.ball_control import (
     BallControl,
     BallControlLimits,
     StrokeChoice,
     far_half_centre,
 )
-from sim_backend.skill.reference import Stroke, StrokeLibrary, rot_z
+from sim_backend.skill.reference import Stroke, StrokeLibrary
 from sim_backend.wbc import tasks as T
 from sim_backend.wbc.balance import BalancePlan
-from sim_backend.wbc.choice import StanceChooser
 from sim_backend.wbc.body import BodyController, Command, StepLog, SwingGoal
+from sim_backend.wbc.choice import StanceChooser
 from sim_backend.wbc.footsteps import FootStep, StepTiming
 from sim_backend.wbc.stance import paced_library, reach_steps
 from sim_backend.wbc.track import ClipKinematics, ClipTrack, TrackSample, rotation_vector
 from sim_backend.world.body_world import PlayerIndex
-from sim_backend.world.dimensions import BALL, PADDLE, TABLE
+from sim_backend.world.dimensions import BALL, PADDLE
 
 
 @dataclass(frozen=True)
@@ -92,7 +92,9 @@ class Segment:
             s = self.track.sample(t_s - self.t0_s, self.yaw, self.shift)
         else:
             k = self.slow
-            s = self.track.sample(self.slow_from_s - self.t0_s + k * (t_s - self.slow_from_s), self.yaw, self.shift)
+            s = self.track.sample(
+                self.slow_from_s - self.t0_s + k * (t_s - self.slow_from_s), self.yaw, self.shift
+            )
             for name in ("qvel", "com_vel", "paddle_vel", "paddle_angvel"):
                 setattr(s, name, k * getattr(s, name))
             for name in ("qacc", "com_acc", "paddle_acc", "paddle_angacc"):
@@ -196,7 +198,9 @@ class WholeBodyPlayer:
         centre = self.home.mean(axis=0)
         shift = feet.mean(axis=0) - centre
         shift[2] = 0.0
-        return Segment(self.ready, t_s, self.facing_yaw, shift, np.zeros(3), hold=True, clip_feet=self.home + shift)
+        return Segment(
+            self.ready, t_s, self.facing_yaw, shift, np.zeros(3), hold=True, clip_feet=self.home + shift
+        )
 
     def _com_drop(self, feet: np.ndarray, clip_feet: np.ndarray) -> np.ndarray:
         """(0, 0, -dz): the centre of mass lowered where the feet stand further apart front to back than
@@ -321,14 +325,18 @@ class WholeBodyPlayer:
         seg.paddle_shift = want - c.paddle_pos
         seg.face_turn = turn_between(n_clip, face * n)
 
-    def _face(self, at: BallState, swing: np.ndarray, target_xy, toward: np.ndarray) -> tuple[np.ndarray, float]:
+    def _face(
+        self, at: BallState, swing: np.ndarray, target_xy, toward: np.ndarray
+    ) -> tuple[np.ndarray, float]:
         """The face normal (toward the ball) that sends `at` to the target with a racket moving at `swing`,
         and the landing miss: searched from the clip's own face, then from the racket planner's shots whose
         racket speed along their normal is nearest the swing's (flight times 0.35-1.1 s)."""
         starts = [toward]
         plans = []
         for t_flight in np.linspace(0.35, 1.1, 8):
-            plan = self.planner.plan_return(at, tuple(target_xy), (float(t_flight),) * 2, max_ball_speed_mps=30.0)
+            plan = self.planner.plan_return(
+                at, tuple(target_xy), (float(t_flight),) * 2, max_ball_speed_mps=30.0
+            )
             if plan is not None:
                 n = np.asarray(plan.impact.normal)
                 plans.append((abs(float(np.dot(plan.impact.racket_vel, n)) - float(np.dot(swing, n))), n))
@@ -381,7 +389,11 @@ class WholeBodyPlayer:
 
             def com_plan(c, v, plan=plan, z=z, t=t_s):
                 a = plan.com_acceleration(t, c, v)
-                return (np.array([c[0], c[1], z[0]]), np.array([v[0], v[1], z[1]]), np.array([a[0], a[1], z[2]]))
+                return (
+                    np.array([c[0], c[1], z[0]]),
+                    np.array([v[0], v[1], z[1]]),
+                    np.array([a[0], a[1], z[2]]),
+                )
 
         cmd = Command(s, tuple(planted), goal, weight, swing, None, com_plan)
         if goal is not None and not seg.logged and t_s >= seg.t_contact_s - 0.5 * self.model.opt.timestep:
@@ -437,4 +449,3 @@ class WholeBodyPlayer:
 
     def plan_serve(self, strike: BallState, target_xy) -> bool:
         return False
-

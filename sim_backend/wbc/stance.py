@@ -21,7 +21,9 @@ def paced_stroke(stroke: Stroke, pace: float) -> Stroke:
     """`stroke` played at `pace` times its authored speed (< 1: slower; every velocity times `pace`)."""
     if pace == 1.0:
         return stroke
-    clip = replace(stroke.clip, fps=stroke.clip.fps * pace, paddle_vel=np.asarray(stroke.clip.paddle_vel) * pace)
+    clip = replace(
+        stroke.clip, fps=stroke.clip.fps * pace, paddle_vel=np.asarray(stroke.clip.paddle_vel) * pace
+    )
     return Stroke(clip, stroke.qvel * pace, stroke.contact_s / pace, stroke.contact_pos, stroke.contact_normal,
                   stroke.contact_vel * pace)  # fmt: skip
 
@@ -59,7 +61,10 @@ def reach_steps(feet_now: np.ndarray, feet_goal: np.ndarray, t_start_s: float, t
         # Each step within what this body was measured to stand (docs/wbc.md): forward steps longer than
         # 0.15 m fell, back steps of 0.3 m and side steps of 0.35 m held.
         fwd, side = float(way[f] @ ahead), float(way[f] @ left)
-        d = float(np.clip(fwd, -max_back_m, max_forward_m)) * ahead + float(np.clip(side, -max_side_m, max_side_m)) * left
+        d = (
+            float(np.clip(fwd, -max_back_m, max_forward_m)) * ahead
+            + float(np.clip(side, -max_side_m, max_side_m)) * left
+        )
         n = float(np.linalg.norm(d))
         if n > timing.max_step_m:
             d = d * (timing.max_step_m / n)

@@ -49,6 +49,7 @@ def evaluate_skills(
         tracking_precision,
         write_report,
     )
+    from training.evaluation.wbc_row import ROW_WBC, evaluate_wbc
     from training.motions.discriminators import TestDiscriminators
 
     if balls < 1 or hard_balls < 1:
@@ -60,6 +61,9 @@ def evaluate_skills(
     # (name, tracker, ball control, mixer, skills, transition)
     rows: list[tuple] = []
     for pair in controllers:
+        if pair == "wbc":
+            rows.append((ROW_WBC, "wbc", None, None, "commanded", "footsteps"))
+            continue
         name, sep, path = pair.partition("=")
         if not sep:
             name, path = Path(pair).stem, pair
@@ -91,16 +95,20 @@ def evaluate_skills(
         ]
         if ball is not None:
             rows.append((ROW_ANALYTIC, policy, None, None, "commanded", "blend"))
+        rows.append((ROW_WBC, "wbc", None, None, "commanded", "footsteps"))
     if jobs < 1:
         raise SystemExit("error: --jobs must be at least 1")
     disc = TestDiscriminators(clips)  # (fitted on the clips alone: the same for every row)
     if jobs > 1:
         for r in rows:  # measured here once, not in every forked row
-            tracking_precision(r[1], clips)
+            if r[1] != "wbc":
+                tracking_precision(r[1], clips)
 
     def row(i: int) -> dict:
         name, policy, ball, mixer, skills, transition = rows[i]
         print(f"evaluating {name} on {balls} + {hard_balls} balls", file=sys.stderr, flush=True)
+        if policy == "wbc":
+            return evaluate_wbc(library, clips, balls, hard_balls, seed, disc)
         return evaluate_controller(
             name, policy, library, clips, balls, hard_balls, seed, ball, mixer, skills, transition, disc
         )
