@@ -194,7 +194,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--controller",
         default="",
-        help="humanoids' tracking bundle (default: the shipped presets/controllers/tracker.npz; 'none': stand still)",
+        help="humanoids' controller: 'wbc' (the whole-body controller), a tracking bundle (default: the shipped "
+        "presets/controllers/tracker.npz), or 'none' (stand still)",
     )
     sim.add_argument("--first-server", type=int, default=0)
     sim.add_argument("--out", required=True, help="recording to write (.npz)")

@@ -14,6 +14,8 @@ from sim_backend.world.physics import BallPhysics
 
 MODES = ("rally", "match")
 PLAYER_KINDS = ("floating", "humanoid")
+# The controller name of the whole-body controller (PlayerSpec.controller, `simulate --controller wbc`).
+WBC_CONTROLLER = "wbc"
 
 
 class SettingsError(ValueError):
@@ -30,7 +32,8 @@ class PlayerSpec:
     # Stroke imprecision of a floating paddle: face tilt (rad, std) and racket speed error (fraction, std).
     normal_noise_rad: float = 0.03
     speed_noise: float = 0.02
-    # A humanoid's controller: "" for the shipped one, a bundle path, or "none" (holds its ready pose).
+    # A humanoid's controller: "" for the shipped learned tracker, a bundle path, "wbc" (the whole-body
+    # controller, sim_backend.wbc) or "none" (holds its ready pose).
     controller: str = ""
     # How the player chooses each shot: a name in sim_backend.strategy.registry.STRATEGIES.
     strategy: str = DEFAULT_STRATEGY
@@ -46,7 +49,7 @@ class PlayerSpec:
             raise SettingsError(f"{where}.height_m must be between 1.4 and 2.1 m, got {self.height_m!r}")
         if not isinstance(self.controller, str):
             raise SettingsError(
-                f"{where}.controller must be a bundle path, '' or 'none', got {self.controller!r}"
+                f"{where}.controller must be a bundle path, '', '{WBC_CONTROLLER}' or 'none', got {self.controller!r}"
             )
         if self.strategy not in STRATEGIES:
             raise SettingsError(

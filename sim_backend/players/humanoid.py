@@ -135,6 +135,8 @@ class HumanoidRuntime:
         c = self.controller
         if c is None:
             return False
+        if hasattr(c, "can_replan"):
+            return c.can_replan(t)
         return c.choice is None or t < c.reference.current.t0_s
 
     def frames_ahead(self, t: float) -> int:

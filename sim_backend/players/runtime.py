@@ -16,7 +16,7 @@ from sim_backend.ballistics.planner import RacketPlanner
 from sim_backend.io.recording import PlayerInfo
 from sim_backend.players.floating import FloatingPaddlePlayer, PaddleCommand
 from sim_backend.players.humanoid import BodyGroup, HumanoidRuntime
-from sim_backend.settings import PlayerSpec
+from sim_backend.settings import WBC_CONTROLLER, PlayerSpec
 from sim_backend.world.humanoid import PlayerConfig
 from sim_backend.world.physics import BallPhysics
 
@@ -114,7 +114,9 @@ def make_players(
     group = None
     if humanoid_sides:
         group = BodyGroup(
-            [PlayerConfig(specs[i].handedness, specs[i].height_m) for i in humanoid_sides], humanoid_sides
+            [PlayerConfig(specs[i].handedness, specs[i].height_m) for i in humanoid_sides],
+            humanoid_sides,
+            motors=[specs[i].controller == WBC_CONTROLLER for i in humanoid_sides],
         )
     out: list[PlayerRuntime] = []
     libraries: dict[PlayerConfig, object] = {}  # one stroke library per body, shared by its players
@@ -123,9 +125,12 @@ def make_players(
         if spec.kind == "floating":
             out.append(FloatingRuntime(i, spec, planner, stream))
         else:
-            controller = (
-                None if spec.controller == "none" else _skill_controller(spec, i, planner, group, libraries)
-            )
+            if spec.controller == "none":
+                controller = None
+            elif spec.controller == WBC_CONTROLLER:
+                controller = _whole_body_player(spec, i, planner, group, libraries)
+            else:
+                controller = _skill_controller(spec, i, planner, group, libraries)
             out.append(HumanoidRuntime(i, spec, planner, group, controller))
     return out, group
 
@@ -134,14 +139,11 @@ def _skill_controller(spec: PlayerSpec, side: int, planner: RacketPlanner, group
     """The stroke-playing controller of the humanoid on `side` (its bundle and the stroke library)."""
     from sim_backend.skill.controller import SkillController
     from sim_backend.skill.loaders import load_ball_control, load_controller, load_mixer
-    from sim_backend.skill.reference import StrokeLibrary
     from sim_backend.world.body_world import facing_yaw_rad
 
     config = PlayerConfig(spec.handedness, spec.height_m)
     policy = load_controller(spec.controller or None)
-    if config not in libraries:
-        libraries[config] = StrokeLibrary.load(config=config)
-    library = libraries[config]
+    library = _library(config, libraries)
     index = group.world.players[group.index_of_side[side]]
     mixer = load_mixer(spec.controller or None)
     controller = SkillController(
@@ -149,3 +151,23 @@ def _skill_controller(spec: PlayerSpec, side: int, planner: RacketPlanner, group
     )
     controller.ball_policy = load_ball_control(spec.controller or None)
     return controller
+
+
+def _library(config: PlayerConfig, libraries: dict):
+    from sim_backend.skill.reference import StrokeLibrary
+
+    if config not in libraries:
+        libraries[config] = StrokeLibrary.load(config=config)
+    return libraries[config]
+
+
+def _whole_body_player(spec: PlayerSpec, side: int, planner: RacketPlanner, group, libraries: dict):
+    """The whole-body controller's player for the humanoid on `side` (sim_backend.wbc.player)."""
+    from sim_backend.wbc.player import WholeBodyPlayer
+    from sim_backend.world.body_world import facing_yaw_rad
+
+    config = PlayerConfig(spec.handedness, spec.height_m)
+    index = group.world.players[group.index_of_side[side]]
+    return WholeBodyPlayer(
+        group.model, index, _library(config, libraries), planner.physics, side, facing_yaw_rad(side)
+    )

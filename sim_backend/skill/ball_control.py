@@ -18,7 +18,7 @@ from sim_backend.ballistics.planner import RacketPlanner
 from sim_backend.skill.bundle import Segment, Spec
 from sim_backend.skill.catalog import NUM_SKILLS, SKILLS, check_skill
 from sim_backend.skill.reference import Placement, Stroke, StrokeLibrary, rot_z
-from sim_backend.world.dimensions import TABLE
+from sim_backend.world.dimensions import GRAVITY_MPS2, TABLE
 
 
 @dataclass(frozen=True)
@@ -331,3 +331,47 @@ class BallControl:
             if err < best[0]:
                 best = (err, yaw, (land.pos[0], land.pos[1]))
         return best[1], best[2]
+
+
+def serve_toss_point(control: BallControl, facing_yaw: float, side: int, body_xy, toss_height_m: float,
+                     paddle_pos=None, strike_drop_m: float = 0.16, clear_m: float = 0.11):  # fmt: skip
+    """Where to release a serve's toss: where the paddle of a serve stroke played from where the body
+    stands (`body_xy`, the pelvis on the floor) meets the ball (`strike_drop_m` above the release,
+    falling), kept behind the end line and at least `clear_m` beside the paddle at `paddle_pos` (so the
+    rising ball misses it); of the candidates, the one needing the least move whose swing makes a legal
+    serve with some face. Returns (release point, (skill, stroke, ReachGoal)), or None when none does."""
+    rot = rot_z(facing_yaw)
+    sign = -1.0 if side == 0 else 1.0
+    behind_x = sign * (TABLE.half_length_m + 0.03)
+    fall = -math.sqrt(max(2.0 * GRAVITY_MPS2 * (toss_height_m - strike_drop_m), 0.0))
+    # The stroke starts at the release, at most `max_late_s` into its clip (see `BallControl.choose`).
+    time_to_strike = math.sqrt(2.0 * toss_height_m / GRAVITY_MPS2) - fall / GRAVITY_MPS2
+    late = control.config.max_late_s
+    target = far_half_centre(side)
+    candidates = []
+    for sk in ("forehand_drive", "backhand_drive", "forehand_push", "backhand_push"):
+        for stroke in control.library.strokes[sk][::4]:
+            if stroke.contact_s - time_to_strike > late - 0.02:
+                continue
+            start = rot @ stroke.clip.qpos[0, 0:3]
+            contact = rot @ stroke.contact_pos - np.array([start[0], start[1], 0.0])
+            contact[0:2] += body_xy
+            move = max(0.0, sign * (behind_x - contact[0]))  # metres the strike is over the table
+            contact[0] = behind_x if move > 0 else contact[0]
+            candidates.append((move + SERVE_SKILL_COST_M[sk], move, sk, stroke, contact))
+    candidates.sort(key=lambda c: c[0])
+    for _, move, sk, stroke, contact in candidates:
+        if move > control.config.max_serve_move_m:
+            continue
+        if (
+            paddle_pos is not None
+            and math.hypot(contact[0] - paddle_pos[0], contact[1] - paddle_pos[1]) < clear_m
+        ):
+            continue
+        at = BallState(0.0, tuple(contact), (0.0, 0.0, fall), (0.0, 0.0, 0.0))
+        swing = tuple(rot @ stroke.contact_vel)
+        found = control.planner.serve_face_for_swing(at, swing, side, target, (-sign, 0.0, -0.3))
+        if found is not None:
+            plan = (sk, stroke, ReachGoal.of(at, found[1], found[0], stroke, facing_yaw))
+            return (float(contact[0]), float(contact[1]), float(contact[2] - strike_drop_m)), plan
+    return None

@@ -23,13 +23,13 @@ import numpy as np
 
 from sim_backend.ballistics.flight import BallState, predict
 from sim_backend.skill.ball_control import (
-    SERVE_SKILL_COST_M,
     BallControl,
     ReachGoal,
     StrokeChoice,
     apply_residual,
     ball_context,
     far_half_centre,
+    serve_toss_point,
 )
 from sim_backend.skill.bundle import Policy, Segment, Spec
 from sim_backend.skill.mixer import (
@@ -54,7 +54,7 @@ from sim_backend.skill.reference import (
 )
 from sim_backend.skill.tracking import TrackingLaw
 from sim_backend.world import quat
-from sim_backend.world.dimensions import BALL, GRAVITY_MPS2, PADDLE, TABLE
+from sim_backend.world.dimensions import BALL, PADDLE
 from sim_backend.world.humanoid import mirror_action_map
 
 
@@ -289,50 +289,18 @@ class SkillController:
     def serve_toss(
         self, toss_height_m: float, paddle_pos=None, strike_drop_m: float = 0.16, clear_m: float = 0.11
     ) -> tuple[float, float, float] | None:
-        """Where to release a serve's toss: where the paddle of a serve stroke played from where the
-        body stands meets the ball (`strike_drop_m` above the release, falling), kept behind the end
-        line and at least `clear_m` beside the paddle at `paddle_pos` (so the rising ball misses it); of
-        the candidates, the one needing the least move whose swing makes a legal serve with some face.
-        None when none does."""
-        rot = rot_z(self.facing_yaw)
+        """Where to release a serve's toss (`serve_toss_point`, from where the body stands); the serve
+        found there is kept for `plan_serve`."""
         body = (
             self.body_xy if self.body_xy is not None else self.reference.sample(self.next_control_s)[0][0:2]
         )
-        sign = -1.0 if self.side == 0 else 1.0
-        behind_x = sign * (TABLE.half_length_m + 0.03)
-        fall = -math.sqrt(max(2.0 * GRAVITY_MPS2 * (toss_height_m - strike_drop_m), 0.0))
-        # The stroke starts at the release, at most `max_late_s` into its clip (see `BallControl.choose`).
-        time_to_strike = math.sqrt(2.0 * toss_height_m / GRAVITY_MPS2) - fall / GRAVITY_MPS2
-        late = self.control.config.max_late_s
-        target = far_half_centre(self.side)
-        candidates = []
-        for sk in ("forehand_drive", "backhand_drive", "forehand_push", "backhand_push"):
-            for stroke in self.library.strokes[sk][::4]:
-                if stroke.contact_s - time_to_strike > late - 0.02:
-                    continue
-                start = rot @ stroke.clip.qpos[0, 0:3]
-                contact = rot @ stroke.contact_pos - np.array([start[0], start[1], 0.0])
-                contact[0:2] += body
-                move = max(0.0, sign * (behind_x - contact[0]))  # metres the strike is over the table
-                contact[0] = behind_x if move > 0 else contact[0]
-                candidates.append((move + SERVE_SKILL_COST_M[sk], move, sk, stroke, contact))
-        candidates.sort(key=lambda c: c[0])
-        self.serve_plan = None
-        for _, move, sk, stroke, contact in candidates:
-            if move > self.control.config.max_serve_move_m:
-                continue
-            if (
-                paddle_pos is not None
-                and math.hypot(contact[0] - paddle_pos[0], contact[1] - paddle_pos[1]) < clear_m
-            ):
-                continue
-            at = BallState(0.0, tuple(contact), (0.0, 0.0, fall), (0.0, 0.0, 0.0))
-            swing = tuple(rot @ stroke.contact_vel)
-            found = self.planner.serve_face_for_swing(at, swing, self.side, target, (-sign, 0.0, -0.3))
-            if found is not None:
-                self.serve_plan = (sk, stroke, ReachGoal.of(at, found[1], found[0], stroke, self.facing_yaw))
-                return float(contact[0]), float(contact[1]), float(contact[2] - strike_drop_m)
-        return None
+        found = serve_toss_point(self.control, self.facing_yaw, self.side, body, toss_height_m, paddle_pos,
+                                 strike_drop_m, clear_m)  # fmt: skip
+        if found is None:
+            self.serve_plan = None
+            return None
+        point, self.serve_plan = found
+        return point
 
     def plan_serve(self, strike: BallState, target_xy) -> bool:
         """Strike the tossed ball on its way down so that it bounces on the own court, then on the

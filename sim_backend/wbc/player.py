@@ -16,19 +16,20 @@ The interface is the skill controller's (reset, act, plan, serve_toss, plan_serv
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
 
-from sim_backend.ballistics.flight import BallState
+from sim_backend.ballistics.flight import BallState, predict
 from sim_backend.skill.ball_control import (
     BallControl,
     BallControlLimits,
     StrokeChoice,
     far_half_centre,
+    serve_toss_point,
 )
-from sim_backend.skill.reference import Stroke, StrokeLibrary
+from sim_backend.skill.reference import Placement, Stroke, StrokeLibrary
 from sim_backend.wbc import tasks as T
 from sim_backend.wbc.balance import BalancePlan
 from sim_backend.wbc.body import BodyController, Command, StepLog, SwingGoal
@@ -284,7 +285,10 @@ class WholeBodyPlayer:
         self._play(found.choice, target_xy, now_s, data)
         return True
 
-    def _play(self, choice: StrokeChoice, target_xy, now_s: float, data: mujoco.MjData) -> None:
+    def _play(self, choice: StrokeChoice, target_xy, now_s: float, data: mujoco.MjData,
+              normal: np.ndarray | None = None) -> None:  # fmt: skip
+        """Schedule `choice`: steps toward its stance, the clip placed, the contact window aimed (with the
+        face `normal`, toward the ball, when given: a serve's)."""
         stroke = choice.stroke
         tr = self.track(stroke)
         shift = np.array(choice.shift, float)
@@ -304,10 +308,10 @@ class WholeBodyPlayer:
                       n_steps=len(self.steps), clip_feet=first.feet_pos,
                       slow_from_s=choice.t_contact_s + self.cfg.weights.contact_after_s,
                       slow=self.cfg.follow_through_pace)  # fmt: skip
-        self._aim(seg, choice, target_xy)
+        self._aim(seg, choice, target_xy, normal)
         self._switch(now_s, seg, float(np.clip(t0 - now_s, 0.1, self.cfg.blend_s)))
 
-    def _aim(self, seg: Segment, choice: StrokeChoice, target_xy) -> None:
+    def _aim(self, seg: Segment, choice: StrokeChoice, target_xy, normal: np.ndarray | None = None) -> None:
         """The contact-window goal: the clip's paddle path moved so that at the contact its centre is where
         the face that sends the ball to the target (with the clip's swing) touches the ball."""
         if target_xy is None:
@@ -317,7 +321,7 @@ class WholeBodyPlayer:
         n_clip = c.paddle_rot[:, 2]  # the forehand face's normal
         swing = c.paddle_vel
         toward = n_clip if np.dot(np.asarray(at.vel) - swing, n_clip) < 0 else -n_clip
-        n, miss = self._face(at, swing, target_xy, toward)
+        n, miss = (normal, 0.0) if normal is not None else self._face(at, swing, target_xy, toward)
         face = 1.0 if np.dot(n, n_clip) > 0 else -1.0
         if not math.isfinite(miss):
             self.events.append(f"t={at.t_s:.3f}: no face sends the ball to {tuple(target_xy)}")
@@ -445,7 +449,34 @@ class WholeBodyPlayer:
     # -- serves ------------------------------------------------------------------------------------------
 
     def serve_toss(self, toss_height_m: float, paddle_pos=None) -> tuple[float, float, float] | None:
-        return None
+        """Where to release a serve's toss so that a serve stroke played where the feet stand meets it
+        (`serve_toss_point`); that serve is kept for `plan_serve`."""
+        data = self._data
+        found = serve_toss_point(self.control, self.facing_yaw, self.side, self.body_xy(data), toss_height_m,
+                                 paddle_pos)  # fmt: skip
+        self.serve_plan = None if found is None else found[1]
+        return None if found is None else found[0]
 
     def plan_serve(self, strike: BallState, target_xy) -> bool:
-        return False
+        """Strike the tossed ball on its way down, so that it bounces on the own court and then on the
+        opponent's near `target_xy`: the serve stroke, its contact time and the serve face are searched
+        with the racket model and the flight predictor (`BallControl.choose_serve`)."""
+        data = self._data
+        now = float(data.time)
+        pred = predict(strike, self.control.physics, duration_s=0.12, max_bounces=0)
+        found = self.control.choose_serve(pred.states[::3], now, self.facing_yaw, self.body_xy(data), self.side,
+                                          target_xy)  # fmt: skip
+        if found is None and self.serve_plan is not None:
+            sk, stroke, goal = self.serve_plan
+            at = min(pred.states, key=lambda st: abs(st.pos[2] - goal.ball.pos[2]))
+            shift = Placement.at_contact(stroke, at.t_s, np.asarray(at.pos), self.facing_yaw).shift
+            found = (
+                StrokeChoice(sk, stroke, at.t_s, at, self.facing_yaw, shift, None),
+                replace(goal, ball=at),
+            )
+        self.serve_plan = None
+        if found is None:
+            return False
+        choice, goal = found
+        self._play(choice, goal.target, now, data, normal=np.asarray(goal.normal, float))
+        return True
