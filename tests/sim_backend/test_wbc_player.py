@@ -1,0 +1,144 @@
+"""The whole-body controller's player: steps toward a stroke's stance by hand-computed rules, strokes
+slowed by a pace, and balls played with the physics it promises at every step (no external wrench,
+forces in their friction pyramids, torques in their limits); in a match it serves and plays."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+
+from sim_backend.settings import WBC_CONTROLLER, MatchSettings, PlayerSpec
+from sim_backend.skill.reference import StrokeLibrary
+from sim_backend.wbc.footsteps import StepTiming
+from sim_backend.wbc.player import WholeBodyPlayer, turn_between
+from sim_backend.wbc.stance import paced_stroke, reach_steps
+from sim_backend.world.body_world import READY_KEY, build_body_world
+from sim_backend.world.humanoid import PlayerConfig, joint_gains
+from sim_backend.world.physics import BallPhysics
+
+MU = 0.8
+TIMING = StepTiming(shift_s=0.1, swing_s=0.3, settle_s=0.05, min_move_m=0.05, max_step_m=0.4)
+
+
+@pytest.fixture(scope="module")
+def library() -> StrokeLibrary:
+    return StrokeLibrary.load(config=PlayerConfig())
+
+
+def test_steps_lead_with_the_foot_on_the_side_of_the_move_and_stop_when_time_runs_out() -> None:
+    feet = np.array([[-1.68, -0.157, 0.03], [-1.68, 0.157, 0.03]])  # right, left
+    goal = feet + [0.0, -0.3, 0.0]  # 0.3 m to the player's right (facing +x)
+    steps, end = reach_steps(feet, goal, 0.0, 2.0, 0.0, TIMING)
+    assert [s.foot for s in steps] == [0, 1]  # the right foot first
+    # Each step: 0.1 s shift of weight, then 0.3 s in the air, the next starting when the last lands.
+    assert [(round(s.t_lift_s, 6), round(s.t_land_s, 6)) for s in steps] == [(0.1, 0.4), (0.5, 0.8)]
+    assert np.allclose(end, goal)
+    # 0.6 s leaves room for one step (0.4 s + 0.05 s settle), and that is the lead foot's.
+    steps, end = reach_steps(feet, goal, 0.0, 0.6, 0.0, TIMING)
+    assert [s.foot for s in steps] == [0] and np.allclose(end[1], feet[1])
+
+
+def test_steps_stay_within_what_the_body_was_measured_to_stand() -> None:
+    feet = np.array([[-1.68, -0.157, 0.03], [-1.68, 0.157, 0.03]])
+    forward = feet + [0.4, 0.0, 0.0]
+    _, end = reach_steps(feet, forward, 0.0, 5.0, 0.0, TIMING)
+    assert np.allclose(end[:, 0] - feet[:, 0], 0.15)  # forward steps are capped at 0.15 m
+    # Facing -x (the far side), "forward" is -x: the same cap, mirrored.
+    far = feet * [-1.0, -1.0, 1.0]
+    _, end = reach_steps(far, far - [0.4, 0.0, 0.0], 0.0, 5.0, math.pi, TIMING)
+    assert np.allclose(end[:, 0] - far[:, 0], -0.15)
+    # A goal that crosses the feet keeps the left foot 0.22 m left of the right one.
+    crossed = feet.copy()
+    crossed[1, 1] = feet[0, 1] - 0.1
+    _, end = reach_steps(feet, crossed, 0.0, 5.0, 0.0, TIMING)
+    assert end[1, 1] - end[0, 1] == pytest.approx(0.22)
+
+
+def test_a_paced_stroke_is_the_same_path_slower(library) -> None:
+    stroke = library.strokes["forehand_drive"][0]
+    slow = paced_stroke(stroke, 0.8)
+    assert slow.contact_s == pytest.approx(stroke.contact_s / 0.8)
+    assert np.allclose(slow.contact_vel, 0.8 * stroke.contact_vel)
+    assert np.allclose(slow.contact_pos, stroke.contact_pos)  # the same place
+    assert slow.clip.fps == pytest.approx(0.8 * stroke.clip.fps)
+    assert np.array_equal(slow.clip.qpos, stroke.clip.qpos)
+
+
+def test_turn_between_maps_one_unit_vector_onto_another() -> None:
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        a, b = rng.normal(size=3), rng.normal(size=3)
+        a, b = a / np.linalg.norm(a), b / np.linalg.norm(b)
+        r = turn_between(a, b)
+        assert (
+            np.allclose(r @ a, b) and np.allclose(r.T @ r, np.eye(3)) and np.linalg.det(r) == pytest.approx(1)
+        )
+
+
+def test_drill_balls_are_played_with_no_external_wrench_forces_in_cones_and_torques_in_limits(
+    library,
+) -> None:
+    from training.drill import run_drill
+
+    logs = []
+
+    def make(group, physics):
+        player = WholeBodyPlayer(group.model, group.world.players[0], library, physics, 0, 0.0)
+        act = player.act
+
+        def checked(t, data, paddle=None):
+            log = act(t, data, paddle)
+            logs.append(log)
+            return log
+
+        player.act = checked
+        return player
+
+    result = run_drill(PlayerConfig(), make, 3, seed=0, motors=True)
+    limits = np.array([g.force_limit_nm for g in joint_gains(PlayerConfig())])
+    solved = [g for g in logs if not g.status.startswith("no solution")]
+    assert len(solved) == len(logs) > 200
+    for log in solved:
+        sol = log.solution
+        assert np.max(np.abs(sol.root_residual)) < 1e-6  # the feet are all that push the body
+        f = sol.forces
+        assert np.all(f[:, 2] >= -1e-6) and np.all(
+            np.hypot(f[:, 0], f[:, 1]) <= MU * f[:, 2] + 1e-6
+        )  # (solver tolerance, N)
+        assert np.all(np.abs(sol.tau) <= limits + 1e-9)
+    # The first ball (a forehand drive command) is returned onto the far half, by the rules' measure.
+    first = result.strokes[0]
+    assert first.hit and first.good and first.landing_xy[0] > 0
+
+
+def test_a_non_finite_state_is_held_without_a_solve(library) -> None:
+    world = build_body_world([PlayerConfig()], motors=[True])
+    m, p = world.model, world.players[0]
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
+    player = WholeBodyPlayer(m, p, library, BallPhysics(), 0, 0.0)
+    player.reset(0.0, d)
+    d.qvel[3] = np.nan
+    log = player.act(0.0, d)
+    assert log.status.startswith("no solution") and np.all(d.ctrl[p.actuator_ids] == 0.0)
+    assert any("no solution" in e for e in player.events)
+
+
+def test_a_match_on_the_whole_body_controller_serves_and_plays() -> None:
+    from sim_backend.match.loop import simulate
+
+    with pytest.raises(Exception, match="controller"):
+        PlayerSpec(kind="humanoid", controller=3).validate("p")
+    spec = PlayerSpec(kind="humanoid", controller=WBC_CONTROLLER)
+    spec.validate("p")
+    rec = simulate(MatchSettings(mode="rally", points=1, seed=11, players=(spec, PlayerSpec())))
+    kinds = [e["kind"] for e in rec.events]
+    assert "serve" in kinds
+    # The humanoid (player 0) serves: its paddle touches the ball, which then bounces on its own court.
+    hits = [e for e in rec.events if e["kind"] == "hit"]
+    assert hits and hits[0].get("player") == 0
+    ended = [e for e in rec.events if e["kind"] in ("point", "void")]
+    assert ended and all(e["kind"] == "point" or e["reason"].startswith("fall") for e in ended)
