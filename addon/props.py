@@ -102,6 +102,12 @@ class TTS_PlayerSettings(bpy.types.PropertyGroup):
                 "Shipped tracker",
                 "presets/controllers/tracker.npz: the learned tracking policy playing library strokes picked by ball control",
             ),
+            (
+                "WBC",
+                "Whole-body controller",
+                "Model-based: a QP per step turns stroke clips, footsteps and the planner's contact into joint "
+                "torques (no external force); sim_backend.wbc",
+            ),
             ("FILE", "Bundle file", "A tracking bundle (.npz) made by `python -m training imitate`"),
             ("NONE", "Stand still", "No controller: the humanoid holds its ready pose and does not strike"),
         ),
@@ -379,11 +385,13 @@ def _sent_shots(settings: TTS_Settings) -> list[TTS_Shot]:
 
 
 def player_controller(index: int, player) -> str:
-    """The PlayerSpec.controller string of a player: '' (shipped), 'none', or an existing bundle's path."""
+    """The PlayerSpec.controller string of a player: '' (shipped), 'wbc', 'none', or an existing bundle's path."""
     if player.kind != "humanoid" or player.controller == "SHIPPED":
         return ""
     if player.controller == "NONE":
         return "none"
+    if player.controller == "WBC":
+        return "wbc"
     path = bpy.path.abspath(player.controller_path) if player.controller_path else ""
     if not path or not os.path.isfile(path):
         raise ValueError(f"player {index}: controller bundle {player.controller_path!r} is not a file")

@@ -1,4 +1,4 @@
-"""Build the Blender extension zips into dist/: the add-on, sim_backend and MuJoCo's wheels.
+"""Build the Blender extension zips into dist/: the add-on, sim_backend and MuJoCo's and daqp's wheels.
 
     .venv/bin/python tools/build_extension.py              # dist/tabletennis_sim-<ver>-<platform>.zip
     .venv/bin/python tools/build_extension.py --platforms linux-x64
@@ -23,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DIST = ROOT / "dist"
 CACHE = DIST / "wheel-cache"
 MUJOCO_VERSION = "4.0.1"
+DAQP_VERSION = "0.11.0"  # the whole-body controller's QP solver (sim_backend.wbc.qp)
 PYTHON_VERSIONS = ("3.11", "3.13")
 # Blender platform -> pip platform tags that its wheels may carry.
 PLATFORM_TAGS: dict[str, tuple[str, ...]] = {
@@ -37,17 +38,19 @@ NOT_BUNDLED = ("numpy",)  # Blender's own numpy is used
 
 
 def download_wheels(platform: str, python: str) -> list[Path]:
-    """MuJoCo's wheels (and its dependencies') for one platform and Python, cached under dist/."""
-    cache = CACHE / f"{platform}-cp{python.replace('.', '')}-mujoco{MUJOCO_VERSION}"
+    """MuJoCo's and daqp's wheels (and their dependencies') for one platform and Python, cached under dist/."""
+    cache = CACHE / f"{platform}-cp{python.replace('.', '')}-mujoco{MUJOCO_VERSION}-daqp{DAQP_VERSION}"
     done = cache / ".complete"
     if not done.exists():
         cache.mkdir(parents=True, exist_ok=True)
         abi = f"cp{python.replace('.', '')}"
-        cmd = [sys.executable, "-m", "pip", "download", f"mujoco=={MUJOCO_VERSION}", "--only-binary=:all:"]
+        cmd = [sys.executable, "-m", "pip", "download", f"mujoco=={MUJOCO_VERSION}", f"daqp=={DAQP_VERSION}"]
+        cmd += ["--only-binary=:all:"]
         cmd += [f"--platform={tag}" for tag in PLATFORM_TAGS[platform]]
         cmd += [f"--python-version={python}", "--implementation=cp", f"--abi={abi}", "--abi=abi3"]
         cmd += ["--abi=none", "--quiet", "--dest", str(cache)]
-        print(f"downloading mujoco {MUJOCO_VERSION} wheels for {platform} / Python {python}", flush=True)
+        print(f"downloading mujoco {MUJOCO_VERSION} and daqp {DAQP_VERSION} wheels for {platform} / Python {python}",
+              flush=True)  # fmt: skip
         subprocess.run(cmd, check=True)
         done.touch()
     wheels = sorted(cache.glob("*.whl"))

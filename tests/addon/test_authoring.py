@@ -114,6 +114,20 @@ def test_a_missing_controller_bundle_is_refused_by_name(scene, tmp_path: Path) -
     assert not (tmp_path / "never.npz").exists()
 
 
+def test_a_humanoid_on_the_whole_body_controller_serves_in_blender(scene, tmp_path: Path) -> None:
+    # The extension's own wheels (daqp beside MuJoCo) are all this bpy has: the QP solves here.
+    s = scene.tabletennis
+    s.player_0.kind = "humanoid"
+    s.player_0.controller = "WBC"
+    s.recording_path = str(tmp_path / "wbc.npz")
+    s.points, s.seed, s.bake_after_simulate = 1, 11, False
+    assert bpy.ops.tabletennis.simulate() == {"FINISHED"}, s.status
+    rec = load(tmp_path / "wbc.npz")
+    assert rec.meta["settings"]["players"][0]["controller"] == "wbc"
+    hits = [e for e in rec.events if e["kind"] == "hit"]
+    assert hits and hits[0]["player"] == 0  # the humanoid served: its paddle struck the tossed ball
+
+
 def _user_marker_and_objects(scene) -> tuple[set, list]:
     return {o.name for o in scene.objects}, [(m.name, m.frame) for m in scene.timeline_markers]
 
