@@ -23,6 +23,8 @@ from sim_backend.world.humanoid import BODY_NAMES, PlayerConfig, joint_names
 # A humanoid whose pelvis is lower than this has fallen (the ready stance has it at 0.92 m; the deepest
 # stroke crouch in the library at 0.82 m).
 FALL_PELVIS_Z_M = 0.55
+# Any joint or root velocity above this (rad/s or m/s) is a diverging body, not a motion.
+MAX_BODY_SPEED = 500.0
 
 
 class BodyGroup:
@@ -45,6 +47,8 @@ class BodyGroup:
         mujoco.mj_step(self.model, self.data)
         if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
             self.diverged = True
+        elif np.max(np.abs(self.data.qvel)) > MAX_BODY_SPEED:
+            self.diverged = True  # on its way to NaN (a body crushed between the table and the floor)
         # The paddle sensors of the new state (mj_step leaves them describing the previous one).
         mujoco.mj_fwdPosition(self.model, self.data)
         mujoco.mj_sensorPos(self.model, self.data)

@@ -40,6 +40,8 @@ from sim_backend.wbc.track import ClipKinematics, ClipTrack, TrackSample, rotati
 from sim_backend.world.body_world import PlayerIndex
 from sim_backend.world.dimensions import BALL, PADDLE
 
+FALLEN_PELVIS_Z_M = 0.55  # as the match's fall (sim_backend.players.humanoid)
+
 
 @dataclass(frozen=True)
 class WbcPlayerConfig:
@@ -181,6 +183,8 @@ class WholeBodyPlayer:
         self.last: StepLog | None = None
         self.events: list[str] = []
         self.serve_plan = None
+        self._data: mujoco.MjData | None = None
+        self._t = 0.0  # the time of the last reset or step
         self.contacts: list[dict] = []  # per stroke, at its planned contact step (see `_contact_quality`)
 
     # -- pieces ------------------------------------------------------------------------------------------
@@ -248,7 +252,7 @@ class WholeBodyPlayer:
     def reset(self, t_s: float, data: mujoco.MjData) -> None:
         """Stand in the ready pose where the feet are (between points)."""
         mujoco.mj_forward(self.model, data)
-        self._data = data
+        self._data, self._t = data, t_s
         self.steps, self.balance, self.balance_end_s = [], None, -math.inf
         self.blend, self.last_sample = None, None
         self.segment = self._ready_segment(t_s, self.feet_now(data))
@@ -269,7 +273,7 @@ class WholeBodyPlayer:
 
     def body_xy(self, data: mujoco.MjData) -> np.ndarray:
         """The pelvis of the ready stance where the feet stand (what ball control measures moves from)."""
-        feet, _ = self._planted_feet(float(data.time), data)
+        feet, _ = self._planted_feet(self._t, data)
         return (feet.mean(axis=0) + self.root_from_feet)[0:2]
 
     def plan(self, ball: BallState, bounced: bool, target_xy, skill: str | None, now_s: float,
@@ -356,7 +360,14 @@ class WholeBodyPlayer:
 
     def act(self, t_s: float, data: mujoco.MjData, paddle=None) -> StepLog:
         """One body step: this instant's command to the QP; torques written to the motors."""
-        self._data = data
+        self._data, self._t = data, t_s
+        if data.qpos[self.p.root_qpos.start + 2] < FALLEN_PELVIS_Z_M:
+            # Fallen (the match voids the point): limp, no QP on a body lying on the floor or the table.
+            data.ctrl[self.p.actuator_ids] = 0.0
+            if not self.events or not self.events[-1].endswith("fallen; limp"):
+                self.events.append(f"t={t_s:.3f}: fallen; limp")
+            self.last = StepLog(t_s, "no solution (fallen)", self.body.qp.empty())
+            return self.last
         seg = self.segment
         if seg is None:
             self.reset(t_s, data)
@@ -462,7 +473,7 @@ class WholeBodyPlayer:
         opponent's near `target_xy`: the serve stroke, its contact time and the serve face are searched
         with the racket model and the flight predictor (`BallControl.choose_serve`)."""
         data = self._data
-        now = float(data.time)
+        now = strike.t_s
         pred = predict(strike, self.control.physics, duration_s=0.12, max_bounces=0)
         found = self.control.choose_serve(pred.states[::3], now, self.facing_yaw, self.body_xy(data), self.side,
                                           target_xy)  # fmt: skip

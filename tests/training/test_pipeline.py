@@ -47,6 +47,7 @@ def test_the_skill_level_pipeline_runs_every_stage_and_skips_finished_ones(
         "ET: explicit transitions",
         "ASE-style: universal only",
         "commanded skill, analytic ball control",
+        "whole-body controller",
     ]
     for r in report["results"]:
         assert r["training_balls"]["balls"] == 12 and r["hard_balls"]["balls"] == 12
@@ -85,5 +86,5 @@ def test_evaluate_skills_in_two_processes_reports_what_one_does(tmp_path: Path, 
         return rows
 
     one, two = report(1), report(2)
-    assert [r["name"] for r in two] == [r["name"] for r in one] and len(one) == 5
+    assert [r["name"] for r in two] == [r["name"] for r in one] and len(one) == 6
     assert two == one
