@@ -18,7 +18,6 @@ from sim_backend.ballistics.planner import RacketPlanner, side_sign
 from sim_backend.io.recording import Recording, make_meta
 from sim_backend.match.referee import Referee, diverged, out_of_area
 from sim_backend.match.rules import MatchScore
-from sim_backend.players.humanoid import FALL_PELVIS_Z_M
 from sim_backend.players.runtime import PlayerRuntime, make_players
 from sim_backend.settings import MatchSettings
 from sim_backend.skill.catalog import SKILL_STYLES
@@ -26,6 +25,7 @@ from sim_backend.strategy.base import MatchContext, Shot, ShotListQueue, Situati
 from sim_backend.strategy.registry import build_strategy
 from sim_backend.world import quat
 from sim_backend.world.ball_world import BallWorld
+from sim_backend.world.body_world import FALL_PELVIS_Z_M
 from sim_backend.world.dimensions import GRAVITY_MPS2, TABLE
 
 Progress = Callable[[float, str], None]

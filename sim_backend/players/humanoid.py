@@ -17,12 +17,9 @@ from sim_backend.ballistics.planner import RacketPlanner
 from sim_backend.io.recording import PlayerInfo
 from sim_backend.players.floating import PaddleCommand
 from sim_backend.settings import PlayerSpec
-from sim_backend.world.body_world import PADDLE_SENSOR_WIDTH, READY_KEY, build_body_world
+from sim_backend.world.body_world import FALL_PELVIS_Z_M, PADDLE_SENSOR_WIDTH, READY_KEY, build_body_world
 from sim_backend.world.humanoid import BODY_NAMES, PlayerConfig, joint_names
 
-# A humanoid whose pelvis is lower than this has fallen (the ready stance has it at 0.92 m; the deepest
-# stroke crouch in the library at 0.82 m).
-FALL_PELVIS_Z_M = 0.55
 # Any joint or root velocity above this (rad/s or m/s) is a diverging body, not a motion.
 MAX_BODY_SPEED = 500.0
 

@@ -32,7 +32,6 @@ class ChoiceCosts:
 @dataclass
 class StanceChoice:
     choice: StrokeChoice
-    feet_goal: np.ndarray  # the clip's soles at its first frame, placed (2, 3)
     residual_m: float
     cost: float
 
@@ -70,7 +69,7 @@ class StanceChooser:
                         + k.late * max(-lead, 0.0))  # fmt: skip
                 if best is None or cost < best.cost:
                     choice = StrokeChoice(sk, stroke, s.t_s, s, facing_yaw, shift, None)
-                    best = StanceChoice(choice, goal, residual, cost)
+                    best = StanceChoice(choice, residual, cost)
         return best
 
     def choose(self, states: Sequence[BallState], now_s: float, facing_yaw: float, feet_now: np.ndarray,
@@ -92,5 +91,4 @@ class StanceChooser:
         yaw, landing = self.control._aim(stroke, ch.ball, facing_yaw, target_xy)
         shift = Placement.at_contact(stroke, ch.t_contact_s, np.asarray(ch.ball.pos), yaw).shift
         aimed = StrokeChoice(ch.skill, stroke, ch.t_contact_s, ch.ball, yaw, shift, landing)
-        rot = rot_z(yaw)
-        return StanceChoice(aimed, self.feet0[id(stroke)] @ rot.T + shift, best.residual_m, best.cost)
+        return StanceChoice(aimed, best.residual_m, best.cost)

@@ -35,12 +35,11 @@ from sim_backend.wbc.balance import BalancePlan
 from sim_backend.wbc.body import BodyController, Command, StepLog, SwingGoal
 from sim_backend.wbc.choice import StanceChooser
 from sim_backend.wbc.footsteps import FootStep, StepTiming
+from sim_backend.wbc.qp import skew
 from sim_backend.wbc.stance import paced_library, reach_steps
 from sim_backend.wbc.track import ClipKinematics, ClipTrack, TrackSample, rotation_vector
-from sim_backend.world.body_world import PlayerIndex
+from sim_backend.world.body_world import FALL_PELVIS_Z_M, PlayerIndex
 from sim_backend.world.dimensions import BALL, PADDLE
-
-FALLEN_PELVIS_Z_M = 0.55  # as the match's fall (sim_backend.players.humanoid)
 
 
 @dataclass(frozen=True)
@@ -133,8 +132,7 @@ def _partial_turn(r: np.ndarray, u: float) -> np.ndarray:
     angle = float(np.linalg.norm(v))
     if angle < 1e-9:
         return np.eye(3)
-    k = v / angle
-    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    kx = skew(v / angle)
     return np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * (kx @ kx)
 
 
@@ -145,7 +143,7 @@ def turn_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     s = float(np.linalg.norm(v))
     if s < 1e-9:
         return np.eye(3) if c > 0 else -np.eye(3)
-    k = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]]) / s
+    k = skew(v / s)
     return np.eye(3) + s * k + (1 - c) * (k @ k)
 
 
@@ -167,9 +165,9 @@ class WholeBodyPlayer:
         self.kin = ClipKinematics(library.config)
         self._tracks: dict[int, ClipTrack] = {}
         self.ready = self.track(self.library.ready)
-        self.home = self.ready.sample(0.0, facing_yaw).feet_pos  # the ready stance's soles at home
-        self.home_rot = self.ready.sample(0.0, facing_yaw).feet_rot  # flat, facing the net: a swing foot's
         ready0 = self.ready.sample(0.0, facing_yaw)
+        self.home = ready0.feet_pos  # the ready stance's soles at home
+        self.home_rot = ready0.feet_rot  # flat, facing the net: a swing foot's
         self.root_from_feet = ready0.qpos[0:3] - ready0.feet_pos.mean(axis=0)
         self.forward_limit = dict(config.max_forward_shift_m)
         feet0 = {id(st): self.track(st).feet_pos[0] for ss in self.library.strokes.values() for st in ss}
@@ -361,7 +359,7 @@ class WholeBodyPlayer:
     def act(self, t_s: float, data: mujoco.MjData, paddle=None) -> StepLog:
         """One body step: this instant's command to the QP; torques written to the motors."""
         self._data, self._t = data, t_s
-        if data.qpos[self.p.root_qpos.start + 2] < FALLEN_PELVIS_Z_M:
+        if data.qpos[self.p.root_qpos.start + 2] < FALL_PELVIS_Z_M:
             # Fallen (the match voids the point): limp, no QP on a body lying on the floor or the table.
             data.ctrl[self.p.actuator_ids] = 0.0
             if not self.events or not self.events[-1].endswith("fallen; limp"):

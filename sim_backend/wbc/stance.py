@@ -14,7 +14,7 @@ from dataclasses import replace
 import numpy as np
 
 from sim_backend.skill.reference import Stroke, StrokeLibrary
-from sim_backend.wbc.footsteps import FootStep, StepTiming
+from sim_backend.wbc.footsteps import FootStep, StepTiming, steps_needed
 
 
 def paced_stroke(stroke: Stroke, pace: float) -> Stroke:
@@ -45,10 +45,7 @@ def reach_steps(feet_now: np.ndarray, feet_goal: np.ndarray, t_start_s: float, t
     feet_now = np.asarray(feet_now, float)
     feet_goal = np.asarray(feet_goal, float)
     way = feet_goal[:, 0:2] - feet_now[:, 0:2]
-    dist = np.linalg.norm(way, axis=1)
-    move = way.mean(axis=0)
-    lead = feet_now[:, 0:2] @ move
-    order = [int(f) for f in np.argsort(-lead) if dist[f] > timing.min_move_m]
+    order = list(dict.fromkeys(steps_needed(feet_now, feet_goal, timing)))  # each foot once, lead first
     per_step = timing.shift_s + timing.swing_s
     fit = int(np.floor((t_done_s - timing.settle_s - t_start_s) / per_step + 1e-9))
     order = order[: max(fit, 0)]

@@ -34,6 +34,9 @@ MAX_PLAYERS = 2
 # Collision bits: bodies and the floor use bit 1; a blade (bit 2) collides only with what accepts bit 2.
 PADDLE_CONTYPE = 2
 READY_KEY = "ready"
+# A humanoid whose pelvis is lower than this has fallen (the ready stance has it at 0.92 m; the deepest
+# stroke crouch in the library at 0.82 m).
+FALL_PELVIS_Z_M = 0.55
 # Per player, in sensordata: paddle position (3), quaternion (4), linear and angular velocity (3 + 3), world frame.
 PADDLE_SENSORS = (
     mujoco.mjtSensor.mjSENS_FRAMEPOS,
