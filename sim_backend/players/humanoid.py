@@ -17,11 +17,14 @@ from sim_backend.ballistics.planner import RacketPlanner
 from sim_backend.io.recording import PlayerInfo
 from sim_backend.players.floating import PaddleCommand
 from sim_backend.settings import PlayerSpec
-from sim_backend.world.body_world import FALL_PELVIS_Z_M, PADDLE_SENSOR_WIDTH, READY_KEY, build_body_world
+from sim_backend.world.body_world import (
+    FALL_PELVIS_Z_M,
+    MAX_BODY_SPEED,
+    PADDLE_SENSOR_WIDTH,
+    READY_KEY,
+    build_body_world,
+)
 from sim_backend.world.humanoid import BODY_NAMES, PlayerConfig, joint_names
-
-# Any joint or root velocity above this (rad/s or m/s) is a diverging body, not a motion.
-MAX_BODY_SPEED = 500.0
 
 
 class BodyGroup:

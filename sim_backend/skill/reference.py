@@ -167,7 +167,10 @@ class StrokeLibrary:
         self.footwork = footwork or {}
 
     @staticmethod
-    def load(directory: str | Path = DEFAULT_MOTIONS, config: PlayerConfig = PlayerConfig()) -> StrokeLibrary:
+    def load(directory: str | Path = DEFAULT_MOTIONS, config: PlayerConfig = PlayerConfig(),
+             complete: bool = True) -> StrokeLibrary:  # fmt: skip
+        """The library of `directory`; with `complete` False a skill may have no strokes (the ready clip
+        is always needed)."""
         directory = Path(directory)
         manifest_path = directory / "manifest.json"
         try:
@@ -203,7 +206,7 @@ class StrokeLibrary:
                 ready = stroke
             else:
                 footwork[clip.skill] = stroke
-        missing = [s for s, v in strokes.items() if not v]
+        missing = [s for s, v in strokes.items() if not v] if complete else []
         if missing or ready is None:
             raise BundleError(f"{directory}: the stroke library lacks {missing or ['the ready clip']}")
         return StrokeLibrary(strokes, ready, config, footwork)

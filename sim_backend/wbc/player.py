@@ -36,7 +36,7 @@ from sim_backend.wbc.body import BodyController, Command, StepLog, SwingGoal
 from sim_backend.wbc.choice import StanceChooser
 from sim_backend.wbc.footsteps import FootStep, StepTiming
 from sim_backend.wbc.qp import skew
-from sim_backend.wbc.stance import paced_library, reach_steps
+from sim_backend.wbc.stance import authored_shift, paced_library, reach_steps, whole_body_library
 from sim_backend.wbc.track import ClipKinematics, ClipTrack, TrackSample, rotation_vector
 from sim_backend.world.body_world import FALL_PELVIS_Z_M, PlayerIndex
 from sim_backend.world.dimensions import BALL, PADDLE
@@ -63,6 +63,15 @@ class WbcPlayerConfig:
     max_forward_shift_m: tuple[tuple[str, float], ...] = (("forehand_push", -0.1), ("backhand_push", -0.1))
     com_drop_per_m: float = 0.5  # lower the CoM this much per metre of extra front-back stagger
     weights: T.TaskWeights = T.TaskWeights()
+    feasible: bool = True  # play the feasible library's strokes (presets/motions_feasible) where it has them
+    # Each stroke is played at the fastest of these paces whose aimed face is within `max_face_turn_deg`
+    # of the clip's own face at the contact (else at the one turning it least): a fast swing aimed at a
+    # short target needs a glancing face far from the clip's, and the ~80 deg turns that took fell
+    # (measured over 100 drill balls: the falls' median turn 80-87 deg, the standing strokes' 20-35 deg).
+    swing_paces: tuple[float, ...] = (1.0, 0.85, 0.7, 0.55)
+    max_face_turn_deg: float = 40.0
+    face_tolerance_m: float = 0.15  # an aimed face landing this close to the target counts as on target
+    face_turn_cost_m_per_rad: float = 0.3  # landing miss traded for the face's turn from the clip's
 
 
 @dataclass
@@ -136,6 +145,12 @@ def _partial_turn(r: np.ndarray, u: float) -> np.ndarray:
     return np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * (kx @ kx)
 
 
+def _axis_turn(axis: np.ndarray, angle: float) -> np.ndarray:
+    """The rotation by `angle` about the unit `axis` (Rodrigues)."""
+    k = skew(axis)
+    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
+
+
 def turn_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The smallest rotation taking unit vector `a` onto `b` (Rodrigues)."""
     v = np.cross(a, b)
@@ -157,13 +172,15 @@ class WholeBodyPlayer:
         self.cfg = config
         self.side = side
         self.facing_yaw = facing_yaw
-        self.library = paced_library(library, dict(config.paces))
+        self.library = paced_library(
+            whole_body_library(library) if config.feasible else library, dict(config.paces)
+        )
         self.control = BallControl(self.library, physics, config.limits)
         self.planner = self.control.planner
         self.lateral_sign = -1.0 if library.config.handedness == "left" else 1.0
         self.body = BodyController(model, player, config.weights)
         self.kin = ClipKinematics(library.config)
-        self._tracks: dict[int, ClipTrack] = {}
+        self._tracks: dict[tuple[int, float], ClipTrack] = {}
         self.ready = self.track(self.library.ready)
         ready0 = self.ready.sample(0.0, facing_yaw)
         self.home = ready0.feet_pos  # the ready stance's soles at home
@@ -187,10 +204,10 @@ class WholeBodyPlayer:
 
     # -- pieces ------------------------------------------------------------------------------------------
 
-    def track(self, stroke: Stroke) -> ClipTrack:
-        key = id(stroke)
+    def track(self, stroke: Stroke, pace: float = 1.0) -> ClipTrack:
+        key = (id(stroke), pace)
         if key not in self._tracks:
-            self._tracks[key] = ClipTrack(stroke.clip, self.library.config, self.kin)
+            self._tracks[key] = ClipTrack(stroke.clip, self.library.config, self.kin, pace)
         return self._tracks[key]
 
     def feet_now(self, data: mujoco.MjData) -> np.ndarray:
@@ -296,24 +313,35 @@ class WholeBodyPlayer:
         shift = np.array(choice.shift, float)
         limit = self.forward_limit.get(choice.skill)
         if limit is not None:
+            limit -= float(authored_shift(stroke)[0])  # the clip frame's forward is +x
             toward = np.array([math.cos(self.facing_yaw), math.sin(self.facing_yaw), 0.0])
             over = float(shift @ toward) - limit
             if over > 0:
                 shift -= over * toward
-        t0 = choice.t_contact_s - stroke.contact_s
         first = tr.sample(0.0, choice.yaw, shift)
         t_done = choice.t_contact_s - self.cfg.steps_before_contact_s
         end = self._move_to(now_s, data, first.feet_pos, t_done)
         offset = (end - first.feet_pos).mean(axis=0)
         offset[2] = 0.0
-        seg = Segment(tr, t0, choice.yaw, shift, offset, choice=choice, t_contact_s=choice.t_contact_s,
-                      n_steps=len(self.steps), clip_feet=first.feet_pos,
-                      slow_from_s=choice.t_contact_s + self.cfg.weights.contact_after_s,
-                      slow=self.cfg.follow_through_pace)  # fmt: skip
-        self._aim(seg, choice, target_xy, normal)
-        self._switch(now_s, seg, float(np.clip(t0 - now_s, 0.1, self.cfg.blend_s)))
+        best: tuple[float, Segment] | None = None
+        starts = None if normal is not None else self._face_starts(choice.ball_at_contact(), target_xy)
+        for pace in (1.0,) if normal is not None else self.cfg.swing_paces:
+            tr = self.track(stroke, pace)
+            seg = Segment(tr, choice.t_contact_s - stroke.contact_s / pace, choice.yaw, shift, offset, choice=choice,
+                          t_contact_s=choice.t_contact_s, n_steps=len(self.steps), clip_feet=first.feet_pos,
+                          slow_from_s=choice.t_contact_s + self.cfg.weights.contact_after_s,
+                          slow=self.cfg.follow_through_pace)  # fmt: skip
+            self._aim(seg, choice, target_xy, normal, starts)
+            turn = math.degrees(float(np.linalg.norm(rotation_vector(seg.face_turn))))
+            if best is None or turn < best[0]:
+                best = (turn, seg)
+            if turn <= self.cfg.max_face_turn_deg:
+                break
+        seg = best[1]
+        self._switch(now_s, seg, float(np.clip(seg.t0_s - now_s, 0.1, self.cfg.blend_s)))
 
-    def _aim(self, seg: Segment, choice: StrokeChoice, target_xy, normal: np.ndarray | None = None) -> None:
+    def _aim(self, seg: Segment, choice: StrokeChoice, target_xy, normal: np.ndarray | None = None,
+             starts: list | None = None) -> None:  # fmt: skip
         """The contact-window goal: the clip's paddle path moved so that at the contact its centre is where
         the face that sends the ball to the target (with the clip's swing) touches the ball."""
         if target_xy is None:
@@ -323,7 +351,10 @@ class WholeBodyPlayer:
         n_clip = c.paddle_rot[:, 2]  # the forehand face's normal
         swing = c.paddle_vel
         toward = n_clip if np.dot(np.asarray(at.vel) - swing, n_clip) < 0 else -n_clip
-        n, miss = (normal, 0.0) if normal is not None else self._face(at, swing, target_xy, toward)
+        if normal is not None:
+            n, miss = normal, 0.0
+        else:
+            n, miss = self._face(at, swing, target_xy, toward, starts or self._face_starts(at, target_xy))
         face = 1.0 if np.dot(n, n_clip) > 0 else -1.0
         if not math.isfinite(miss):
             self.events.append(f"t={at.t_s:.3f}: no face sends the ball to {tuple(target_xy)}")
@@ -331,28 +362,45 @@ class WholeBodyPlayer:
         seg.paddle_shift = want - c.paddle_pos
         seg.face_turn = turn_between(n_clip, face * n)
 
-    def _face(
-        self, at: BallState, swing: np.ndarray, target_xy, toward: np.ndarray
-    ) -> tuple[np.ndarray, float]:
-        """The face normal (toward the ball) that sends `at` to the target with a racket moving at `swing`,
-        and the landing miss: searched from the clip's own face, then from the racket planner's shots whose
-        racket speed along their normal is nearest the swing's (flight times 0.35-1.1 s)."""
-        starts = [toward]
+    def _face_starts(self, at: BallState, target_xy) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The racket planner's shots to the target from `at` (flight times 0.35-1.1 s): (normal, racket
+        velocity) pairs, starting points for `_face`."""
+        if target_xy is None:
+            target_xy = far_half_centre(self.side)
         plans = []
         for t_flight in np.linspace(0.35, 1.1, 8):
             plan = self.planner.plan_return(
                 at, tuple(target_xy), (float(t_flight),) * 2, max_ball_speed_mps=30.0
             )
             if plan is not None:
-                n = np.asarray(plan.impact.normal)
-                plans.append((abs(float(np.dot(plan.impact.racket_vel, n)) - float(np.dot(swing, n))), n))
-        starts += [n for _, n in sorted(plans, key=lambda c: c[0])[:2]]
-        best = (np.asarray(toward, float), math.inf)
-        for n0 in starts:
+                plans.append((np.asarray(plan.impact.normal), np.asarray(plan.impact.racket_vel)))
+        return plans
+
+    def _face(self, at: BallState, swing: np.ndarray, target_xy, toward: np.ndarray,
+              plans: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, float]:  # fmt: skip
+        """The face normal (toward the ball) that sends `at` to the target with a racket moving at `swing`,
+        and the landing miss. Searched from the clip's own face, from it tilted up and down, and from the
+        racket planner's shots (`plans`) whose racket speed along their normal is nearest the swing's; of
+        the faces that land within `face_tolerance_m` the one nearest the clip's wins (a far turn is what
+        the body falls over), else the one with the least miss plus `face_turn_cost_m_per_rad` x turn."""
+        toward = np.asarray(toward, float)
+        near = sorted(plans, key=lambda p: abs(float(np.dot(p[1], p[0])) - float(np.dot(swing, p[0]))))
+        side = np.cross(toward, [0.0, 0.0, 1.0])
+        side = side / max(float(np.linalg.norm(side)), 1e-9)
+        tilted = [_axis_turn(side, a) @ toward for a in (0.15, -0.15, 0.3, -0.3)]
+        best, best_cost = (toward, math.inf), math.inf
+        for n0 in [toward, *tilted, *(n for n, _ in near[:2])]:
             n, miss = self.planner.face_for_swing(at, tuple(swing), tuple(target_xy), tuple(n0))
-            if miss < best[1]:
-                best = (np.asarray(n, float), miss)
-            if miss < 0.1:
+            if not math.isfinite(miss):
+                continue
+            n = np.asarray(n, float)
+            turn = math.acos(float(np.clip(abs(n @ toward), -1.0, 1.0)))
+            cost = (
+                0.0 if miss <= self.cfg.face_tolerance_m else miss
+            ) + self.cfg.face_turn_cost_m_per_rad * turn
+            if cost < best_cost:
+                best, best_cost = (n, miss), cost
+            if miss <= self.cfg.face_tolerance_m and turn < math.radians(15.0):
                 break
         return best
 

@@ -10,11 +10,45 @@ feet are, the paddle task reaches the rest in the contact window).
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
-from sim_backend.skill.reference import Stroke, StrokeLibrary
+from sim_backend.skill.reference import DEFAULT_MOTIONS, Stroke, StrokeLibrary
 from sim_backend.wbc.footsteps import FootStep, StepTiming, steps_needed
+
+# The library of what this body performs (python -m training.motions feasible): the authored clips
+# replayed on the whole-body controller and recorded, each at the fastest pace at which the body held it.
+FEASIBLE_MOTIONS = DEFAULT_MOTIONS.parent / "motions_feasible"
+FEASIBLE_GENERATOR = "training.motions.feasible"
+_feasible: dict = {}
+
+
+def is_feasible(stroke: Stroke) -> bool:
+    """Whether the stroke was recorded from the body (the feasible library) rather than authored."""
+    return stroke.clip.meta.get("generator", {}).get("name") == FEASIBLE_GENERATOR
+
+
+def authored_shift(stroke: Stroke) -> np.ndarray:
+    """Where the feasible library played the clip against where it was authored (pushes: further back)."""
+    if not is_feasible(stroke):
+        return np.zeros(3)
+    return np.asarray(stroke.clip.meta["generator"]["params"]["shift_m"], float)
+
+
+def whole_body_library(authored: StrokeLibrary, directory: str | Path = FEASIBLE_MOTIONS) -> StrokeLibrary:
+    """The feasible library's strokes and ready stance for `authored`'s player; a skill with no feasible
+    stroke (the smash: none stands at any pace) keeps the authored strokes (played at the player's pace
+    for it), and the footwork is the authored one. Without the feasible library: `authored` itself."""
+    directory = Path(directory)
+    if not (directory / "manifest.json").exists():
+        return authored
+    key = (str(directory), authored.config)
+    if key not in _feasible:
+        _feasible[key] = StrokeLibrary.load(directory, authored.config, complete=False)
+    lib = _feasible[key]
+    strokes = {sk: (lib.strokes.get(sk) or ss) for sk, ss in authored.strokes.items()}
+    return StrokeLibrary(strokes, lib.ready, authored.config, authored.footwork)
 
 
 def paced_stroke(stroke: Stroke, pace: float) -> Stroke:
@@ -29,8 +63,12 @@ def paced_stroke(stroke: Stroke, pace: float) -> Stroke:
 
 
 def paced_library(library: StrokeLibrary, paces: dict[str, float]) -> StrokeLibrary:
-    """The library with each skill's strokes at its pace (skills not named keep theirs)."""
-    strokes = {sk: [paced_stroke(s, paces.get(sk, 1.0)) for s in ss] for sk, ss in library.strokes.items()}
+    """The library with each skill's authored strokes at its pace (skills not named keep theirs; strokes of
+    the feasible library are already at the pace the body holds)."""
+    strokes = {
+        sk: [s if is_feasible(s) else paced_stroke(s, paces.get(sk, 1.0)) for s in ss]
+        for sk, ss in library.strokes.items()
+    }
     return StrokeLibrary(strokes, library.ready, library.config, library.footwork)
 
 

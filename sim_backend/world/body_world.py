@@ -37,6 +37,8 @@ READY_KEY = "ready"
 # A humanoid whose pelvis is lower than this has fallen (the ready stance has it at 0.92 m; the deepest
 # stroke crouch in the library at 0.82 m).
 FALL_PELVIS_Z_M = 0.55
+# Any joint or root velocity above this (rad/s or m/s) is a diverging body, not a motion.
+MAX_BODY_SPEED = 500.0
 # Per player, in sensordata: paddle position (3), quaternion (4), linear and angular velocity (3 + 3), world frame.
 PADDLE_SENSORS = (
     mujoco.mjtSensor.mjSENS_FRAMEPOS,

@@ -1,4 +1,4 @@
-"""Command line: `python -m training.motions {build, render, import-bvh, check, docs}`."""
+"""Command line: `python -m training.motions {build, feasible, render, import-bvh, check, docs}`."""
 
 from __future__ import annotations
 
@@ -27,6 +27,15 @@ def _build(args: argparse.Namespace) -> int:
     s = manifest["summary"]
     print(json.dumps({k: v for k, v in s.items()}, indent=1))
     print(f"build time {time.perf_counter() - start:.1f} s")
+    return 0
+
+
+def _feasible(args: argparse.Namespace) -> int:
+    from training.motions.feasible import build_feasible  # MuJoCo's QP solver only for this command
+
+    manifest = build_feasible(args.source, args.out, args.only, args.jobs, log=lambda s: print(s, flush=True))
+    print(json.dumps(manifest["summary"], indent=1))
+    print(f"build time {manifest['build_s']:.1f} s")
     return 0
 
 
@@ -81,6 +90,15 @@ def main(argv: list[str] | None = None) -> int:
     b = sub.add_parser("build", help="regenerate the whole library into presets/motions/ with a manifest")
     b.add_argument("--out", type=Path, default=DEFAULT_OUT)
     b.set_defaults(run=_build)
+    f = sub.add_parser(
+        "feasible",
+        help="replay every stroke clip on the whole-body controller and keep what the body did (the feasible library)",
+    )
+    f.add_argument("--source", type=Path, default=DEFAULT_OUT)
+    f.add_argument("--out", type=Path, default=DEFAULT_OUT.parent / "motions_feasible")
+    f.add_argument("--only", nargs="*", help="clip names (default: every stroke clip)")
+    f.add_argument("--jobs", type=int, default=2)
+    f.set_defaults(run=_feasible)
     r = sub.add_parser("render", help="render a clip to a contact-sheet PNG and/or an animated GIF")
     r.add_argument("clip", type=Path)
     r.add_argument("--sheet", type=Path)
