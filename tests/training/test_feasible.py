@@ -44,7 +44,9 @@ def test_the_gate_finds_nothing_missing_for_a_body_standing_and_all_of_its_weigh
     # The ready pose held still with both feet marked in the air: nothing can hold the body up, so
     # the whole weight, 1.0 m g, is missing at every frame.
     still = np.repeat(ready.qpos[:1], ready.n_frames, axis=0)
-    floating = inverse_dynamics_gap(replace(ready, qpos=still, foot_contact=np.zeros_like(ready.foot_contact)))
+    floating = inverse_dynamics_gap(
+        replace(ready, qpos=still, foot_contact=np.zeros_like(ready.foot_contact))
+    )
     assert floating.force_p95 == pytest.approx(1.0, abs=1e-6)
 
 
