@@ -24,7 +24,7 @@ import numpy as np
 
 from sim_backend.world.body_world import PlayerIndex
 from sim_backend.world.dimensions import GRAVITY_MPS2
-from sim_backend.world.humanoid import FOOT_GEOMS, joint_gains
+from sim_backend.world.humanoid import FOOT_GEOMS, joint_gains, joint_ranges_rad
 
 CORNERS_PER_FOOT = 4
 EDGES = 4
@@ -41,6 +41,11 @@ class QPConfig:
     foot_damping_per_s: float = 20.0  # a planted foot's acceleration = -this * its velocity
     torque_fraction: float = 1.0  # of the motors' limits
     capture_horizon_s: float = 0.3
+    # Joint limits as bounds on qacc: a hinge must be able to stop at its limit within this horizon
+    # (q + qd T + qacc T^2 / 2 inside the range), so the QP reaches a face or a pose with the joints
+    # that can still move instead of pressing one into its (soft) limit. 0 turns them off.
+    limit_horizon_s: float = 0.02
+    limit_margin_rad: float = 0.01
     capture_margin_m: float = 0.01
     qacc_reg: float = 1e-4
     force_reg: float = 1e-7
@@ -130,6 +135,9 @@ class InverseDynamicsQP:
         f = config.sole_fraction
         self.corner_local = np.array(
             [[sx * f * half[0], sy * f * half[1], -half[2]] for sx in (1, -1) for sy in (1, -1)]
+        )
+        self.ranges = joint_ranges_rad(player.config) + np.array(
+            [config.limit_margin_rad, -config.limit_margin_rad]
         )
         self.pelvis = int(player.body_ids[0])
         self.mass = float(model.body_subtreemass[self.pelvis])
@@ -223,6 +231,12 @@ class InverseDynamicsQP:
         hi_x = np.concatenate(
             [np.full(nv, BIG), np.repeat([BIG if planted[f] else 0.0 for f in (0, 1)], per_foot)]
         )
+        lo_j, hi_j = lo_x.copy(), hi_x.copy()
+        if cfg.limit_horizon_s > 0:
+            h_s = cfg.limit_horizon_s
+            q, qd = d.qpos[self.p.joint_qpos], d.qvel[self.p.joint_qvel]
+            lo_j[6:nv] = 2.0 * (self.ranges[:, 0] - q - qd * h_s) / (h_s * h_s)
+            hi_j[6:nv] = 2.0 * (self.ranges[:, 1] - q - qd * h_s) / (h_s * h_s)
         hess = np.zeros((self.n, self.n))
         grad = np.zeros(self.n)
         for t in tasks:
@@ -230,17 +244,20 @@ class InverseDynamicsQP:
             grad -= t.weight * t.a.T @ t.b
         hess[np.arange(nv), np.arange(nv)] += cfg.qacc_reg
         hess[np.arange(nv, self.n), np.arange(nv, self.n)] += cfg.force_reg
-        x, status = self._qp(hess, grad, a_eq, b_eq, list(blocks.values()), lo_x, hi_x)
+        x, status = self._qp(hess, grad, a_eq, b_eq, list(blocks.values()), lo_j, hi_j)
         if x is None and "capture" in blocks:
             # The capture point first: the torque limits are the body's, the capture point a margin.
             x, _ = self._qp(
-                hess, grad, a_eq, b_eq, [v for k, v in blocks.items() if k != "capture"], lo_x, hi_x
+                hess, grad, a_eq, b_eq, [v for k, v in blocks.items() if k != "capture"], lo_j, hi_j
             )
             status = "capture point dropped" if x is not None else status
         if x is None:
-            # Without the torque limits (the torques are then clipped) and the capture point.
+            # Without the torque limits (the torques are then clipped) and the capture point; then
+            # without the joint limits too (MuJoCo's own soft limits still hold the joints).
             kept = [v for key, v in blocks.items() if key == "force"]
-            x, fallback = self._qp(hess, grad, a_eq, b_eq, kept, lo_x, hi_x)
+            x, fallback = self._qp(hess, grad, a_eq, b_eq, kept, lo_j, hi_j)
+            if x is None:
+                x, fallback = self._qp(hess, grad, a_eq, b_eq, kept, lo_x, hi_x)
             if x is None:
                 return Solution(np.zeros(nv), np.zeros(nb), np.zeros(len(self.limits)), np.zeros((8, 3)),
                                 corner_pos, f"no solution ({status}; without limits: {fallback})")  # fmt: skip

@@ -68,7 +68,7 @@ def test_the_shipped_library_lists_only_clips_that_pass_the_gate(manifest: dict)
             assert gap.passed, (name, gap)
 
 
-@pytest.mark.parametrize("name", ["backhand_drive_03", "forehand_drive_04", "backhand_push_07"])
+@pytest.mark.parametrize("name", ["backhand_drive_05", "forehand_drive_04", "backhand_push_07"])
 def test_a_feasible_clip_replayed_in_place_stands_with_its_feet_down(name: str, manifest: dict) -> None:
     if not any(e["name"] == name for e in manifest["clips"]):
         pytest.fail(f"{name} is not in the feasible library")

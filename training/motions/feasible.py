@@ -51,6 +51,9 @@ MANIFEST = "manifest.json"
 FILTER_VERSION = 1
 PACES = (1.0, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 0.65, 0.6, 0.55, 0.5)
 TORQUE_FRACTION = 0.8  # of the motors' limits (the issue's margin for playing a clip away from home)
+# The QP keeps each joint able to stop at its limit within this horizon (QPConfig.limit_horizon_s): short,
+# so that the authored swings keep their speed (at 0.1 s the backhand drives came out 35 % slower).
+LIMIT_HORIZON_S = 0.02
 SETTLE_S = 0.4  # the last frame held this long after the clip, recorded
 MAX_SLIDE_M = (
     0.03  # measured: forehand drives slide 2.7-3.2 cm at every pace from 0.5 to 0.8 (see docs/motions.md)
@@ -140,7 +143,7 @@ def filter_clip(clip: MotionClip, paces: Sequence[float] = PACES, kin: ClipKinem
     """The clip as the body performs it at the fastest pace it holds (None: no pace held), and every try."""
     config = clip.config
     kin = kin or ClipKinematics(config)
-    qp = QPConfig(torque_fraction=TORQUE_FRACTION)
+    qp = QPConfig(torque_fraction=TORQUE_FRACTION, limit_horizon_s=LIMIT_HORIZON_S)
     shift = _shift_for(clip)
     attempts: list[Attempt] = []
     name = str(clip.meta.get("name", clip.skill))
@@ -180,6 +183,7 @@ def _as_clip(clip: MotionClip, qpos: np.ndarray, frame: int, t0: float, pace: fl
             "pace": pace,
             "shift_m": list(shift),
             "torque_fraction": TORQUE_FRACTION,
+            "limit_horizon_s": LIMIT_HORIZON_S,
             "settle_s": SETTLE_S,
             "joint_clamp_rad": clamp_rad,  # the most a recorded joint was past its limit (clamped)
             "phases": phases,
@@ -341,6 +345,7 @@ def build_feasible(src_dir: str | Path = DEFAULT_MOTIONS, out_dir: str | Path = 
         "source": str(src_dir.name),
         "paces": list(PACES),
         "torque_fraction": TORQUE_FRACTION,
+        "limit_horizon_s": LIMIT_HORIZON_S,
         "max_slide_m": MAX_SLIDE_M,
         "gate_p95": GATE_P95,
         "build_s": round(time.perf_counter() - start, 1),

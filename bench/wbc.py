@@ -1,0 +1,131 @@
+"""Whole-body controller benchmark: two humanoids on the whole-body QP against MuJoCo stepping the same
+model, measured in the same loop; writes the "Whole-body controller" section of docs/benchmarks.md.
+
+    .venv/bin/python bench/wbc.py              # 4 simulated seconds of each case, about a minute
+    .venv/bin/python bench/wbc.py --seconds 1  # to check the script
+
+Case 1 holds both bodies in the ready stance; case 2 plays a stroke clip in place on each (the
+contact window's paddle task included). The body world steps at 240 Hz, one QP per body per step. The
+ratios against MuJoCo's own step of the model are the figures (the machine is shared, so absolute rates
+are context), and where the controller's time goes is profiled by function.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import os
+import platform
+import pstats
+import sys
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from sections import write_section  # noqa: E402
+
+from sim_backend.skill.motion_clip import load_clip  # noqa: E402
+from sim_backend.wbc.body import BodyController, Command  # noqa: E402
+from sim_backend.wbc.stance import FEASIBLE_MOTIONS  # noqa: E402
+from sim_backend.wbc.track import ClipKinematics, ClipTrack  # noqa: E402
+from sim_backend.world.body_world import build_body_world  # noqa: E402
+from sim_backend.world.humanoid import PlayerConfig  # noqa: E402
+
+CLIP = "backhand_drive_00"
+GROUPS = {  # profile rows: (label, substrings of the profiled function names)
+    "daqp solve": ("daqp",),
+    "QP set-up (matrices, Jacobians, tasks)": ("qp.py", "tasks.py"),
+    "mj_forward": ("mj_forward",),
+    "clip samples": ("track.py",),
+}
+
+
+def run(seconds: float, stroke: bool, profile: bool = False) -> dict:
+    config = PlayerConfig()
+    world = build_body_world([config, config], motors=[True, True])
+    m = world.model
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, 0)
+    kin = ClipKinematics(config)
+    clip = load_clip(FEASIBLE_MOTIONS / (f"{CLIP}.npz" if stroke else "ready.npz"))
+    track = ClipTrack(clip, config, kin)
+    bodies = [BodyController(m, p) for p in world.players]
+    yaws = [0.0, np.pi]
+    q = [slice(p.root_qpos.start, p.joint_qpos.stop) for p in world.players]
+    for i in range(2):  # each body in the clip's first frame on its own side
+        d.qpos[q[i]] = track.sample(0.0, yaws[i]).qpos  # the yaw of side 1 turns the clip onto its side
+    mujoco.mj_forward(m, d)
+    t_contact = clip.contact_frame / clip.fps if clip.contact_frame >= 0 else -1.0
+    steps = int(round(seconds / m.opt.timestep))
+    control = raw = 0.0
+    prof = cProfile.Profile() if profile else None
+    for _ in range(steps):
+        t = float(d.time)
+        c0 = time.perf_counter()
+        if prof:
+            prof.enable()
+        for i, body in enumerate(bodies):
+            s = track.sample(t % max(track.duration_s, 1e-9) if stroke else 0.0, yaws[i])
+            window = stroke and -0.3 <= (t % track.duration_s) - t_contact <= 0.05
+            body.step(t, d, Command(s, paddle_weight=100.0 if window else 0.01))
+        if prof:
+            prof.disable()
+        c1 = time.perf_counter()
+        mujoco.mj_step(m, d)
+        raw += time.perf_counter() - c1
+        control += c1 - c0
+    out = {
+        "steps": steps,
+        "raw_steps_per_s": steps / raw,
+        "controlled_steps_per_s": steps / (raw + control),
+        "ratio": raw / (raw + control),
+        "x_real_time": seconds / (raw + control),
+        "failures": sum(b.failures for b in bodies),
+    }
+    if prof:
+        stats = pstats.Stats(prof)
+        total = control
+        shares = {}
+        for label, keys in GROUPS.items():
+            tt = sum(v[2] for f, v in stats.stats.items() if any(kk in f"{f[0]}:{f[2]}" for kk in keys))
+            shares[label] = tt / max(total, 1e-9)
+        out["shares"] = shares
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--seconds", type=float, default=4.0)
+    args = ap.parse_args()
+    rows = [
+        ("ready stance, both bodies", run(args.seconds, False)),
+        ("stroke clip in place, both bodies", run(args.seconds, True)),
+    ]
+    prof = run(min(args.seconds, 2.0), True, profile=True)
+    rev = os.popen(f"git -C {ROOT} rev-parse --short HEAD").read().strip()
+    lines = [
+        "## Whole-body controller (two humanoids, one QP per body per 240 Hz step)",
+        "",
+        f"Made by `.venv/bin/python bench/wbc.py` at commit {rev} on {platform.machine()}, "
+        f"{os.cpu_count()} cores, mujoco {mujoco.__version__}, python {platform.python_version()}; one thread.",
+        "",
+        "| case | MuJoCo's own step of the model, steps/s | with both controllers, steps/s (ratio) | x real time | steps without a solution |",
+        "|---|---|---|---|---|",
+    ]
+    for name, r in rows:
+        lines.append(f"| {name} | {r['raw_steps_per_s']:.0f} | {r['controlled_steps_per_s']:.0f} ({r['ratio']:.3f}) | "
+                     f"{r['x_real_time']:.2f} | {r['failures']} |")  # fmt: skip
+    lines += ["", "Where the controllers' time goes (stroke case, profiled; shares of the controllers' time, "
+              "profiler overhead included):", ""]  # fmt: skip
+    lines += [f"- {label}: {100 * share:.0f} %" for label, share in prof["shares"].items()]
+    print("\n".join(lines))
+    write_section("wbc", lines)
+
+
+if __name__ == "__main__":
+    main()
