@@ -37,8 +37,8 @@ from sim_backend.world.body_world import build_body_world  # noqa: E402
 from sim_backend.world.humanoid import PlayerConfig  # noqa: E402
 
 CLIP = "backhand_drive_00"
-GROUPS = {  # profile rows: (label, substrings of the profiled function names)
-    "daqp solve": ("daqp",),
+GROUPS = {  # profile rows: label -> substrings of "file:function" (a function counts in its first match)
+    "daqp solve (with its arrays, qp._qp)": ("qp.py:_qp",),
     "QP set-up (matrices, Jacobians, tasks)": ("qp.py", "tasks.py"),
     "mj_forward": ("mj_forward",),
     "clip samples": ("track.py",),
@@ -90,10 +90,12 @@ def run(seconds: float, stroke: bool, profile: bool = False) -> dict:
     if prof:
         stats = pstats.Stats(prof)
         total = control
-        shares = {}
-        for label, keys in GROUPS.items():
-            tt = sum(v[2] for f, v in stats.stats.items() if any(kk in f"{f[0]}:{f[2]}" for kk in keys))
-            shares[label] = tt / max(total, 1e-9)
+        shares = dict.fromkeys(GROUPS, 0.0)
+        for f, v in stats.stats.items():
+            name = f"{f[0]}:{f[2]}"
+            label = next((g for g, keys in GROUPS.items() if any(k in name for k in keys)), None)
+            if label is not None:
+                shares[label] += v[2] / max(total, 1e-9)
         out["shares"] = shares
     return out
 

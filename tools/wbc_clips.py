@@ -2,10 +2,11 @@
 what docs/wbc.md tabulates: falls, foot slide, the paddle at the exact contact step against the clip's,
 and how often the QP needed its torque limits dropped.
 
-    .venv/bin/python tools/wbc_clips.py [GLOB]     # default: every stroke clip (~3 min on one core)
+    .venv/bin/python tools/wbc_clips.py [GLOB]            # default: every stroke clip (~3 min on one core)
+    .venv/bin/python tools/wbc_clips.py --feasible [GLOB] # the clips of presets/motions_feasible
 
-The push clips are played 10 cm further from the table than authored: where they were authored their
-thighs are 2-7 cm inside the (now solid) table's edge.
+The authored push clips are played 10 cm further from the table than authored: where they were authored
+their thighs are 2-7 cm inside the (now solid) table's edge (the feasible library's already are).
 """
 
 from __future__ import annotations
@@ -26,11 +27,14 @@ from sim_backend.world.humanoid import PlayerConfig  # noqa: E402
 PUSH_SHIFT = (-0.1, 0.0, 0.0)
 
 
-def main(pattern: str = "*_[0-9][0-9]") -> None:
+def main(*args: str) -> None:
+    feasible = "--feasible" in args
+    pattern = next((a for a in args if not a.startswith("--")), "*_[0-9][0-9]")
     kin = ClipKinematics(PlayerConfig())
     by_skill: dict[str, list] = {}
-    for path in sorted((ROOT / "presets" / "motions").glob(f"{pattern}.npz")):
-        shift = PUSH_SHIFT if "push" in path.name else (0.0, 0.0, 0.0)
+    folder = ROOT / "presets" / ("motions_feasible" if feasible else "motions")
+    for path in sorted(folder.glob(f"{pattern}.npz")):
+        shift = PUSH_SHIFT if "push" in path.name and not feasible else (0.0, 0.0, 0.0)
         r = play_clip(load_clip(path), kin=kin, shift=shift)
         by_skill.setdefault(r.skill, []).append(r)
         print(f"{path.stem}: paddle {100 * r.paddle_error_m:.2f} cm, {r.face_error_deg:.1f} deg, "
