@@ -31,11 +31,11 @@ from sim_backend.skill.ball_control import (
 )
 from sim_backend.skill.reference import Placement, Stroke, StrokeLibrary
 from sim_backend.wbc import tasks as T
+from sim_backend.wbc.aim import face_for_stroke, partial_turn, planner_faces, turn_between
 from sim_backend.wbc.balance import BalancePlan
 from sim_backend.wbc.body import BodyController, Command, StepLog, SwingGoal
 from sim_backend.wbc.choice import StanceChooser
 from sim_backend.wbc.footsteps import FootStep, StepTiming
-from sim_backend.wbc.qp import skew
 from sim_backend.wbc.stance import authored_shift, paced_library, reach_steps, whole_body_library
 from sim_backend.wbc.track import ClipKinematics, ClipTrack, TrackSample, rotation_vector
 from sim_backend.world.body_world import FALL_PELVIS_Z_M, PlayerIndex
@@ -131,35 +131,6 @@ def _lerp_sample(a: TrackSample, b: TrackSample, w: float) -> TrackSample:
     b.qacc = w * b.qacc
     b.com = (1 - w) * a.com + w * b.com
     return b
-
-
-def _partial_turn(r: np.ndarray, u: float) -> np.ndarray:
-    """The rotation `u` of the way from identity to `r` (about `r`'s own axis)."""
-    if u >= 1.0:
-        return r
-    v = rotation_vector(r) * u
-    angle = float(np.linalg.norm(v))
-    if angle < 1e-9:
-        return np.eye(3)
-    kx = skew(v / angle)
-    return np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * (kx @ kx)
-
-
-def _axis_turn(axis: np.ndarray, angle: float) -> np.ndarray:
-    """The rotation by `angle` about the unit `axis` (Rodrigues)."""
-    k = skew(axis)
-    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
-
-
-def turn_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation taking unit vector `a` onto `b` (Rodrigues)."""
-    v = np.cross(a, b)
-    c = float(np.dot(a, b))
-    s = float(np.linalg.norm(v))
-    if s < 1e-9:
-        return np.eye(3) if c > 0 else -np.eye(3)
-    k = skew(v / s)
-    return np.eye(3) + s * k + (1 - c) * (k @ k)
 
 
 class WholeBodyPlayer:
@@ -354,55 +325,15 @@ class WholeBodyPlayer:
         if normal is not None:
             n, miss = normal, 0.0
         else:
-            n, miss = self._face(at, swing, target_xy, toward, starts or self._face_starts(at, target_xy))
+            plans = starts if starts is not None else self._face_starts(at, target_xy)
+            n, miss = face_for_stroke(self.planner, at, swing, target_xy, toward, plans,
+                                      self.cfg.face_tolerance_m, self.cfg.face_turn_cost_m_per_rad)  # fmt: skip
         face = 1.0 if np.dot(n, n_clip) > 0 else -1.0
         if not math.isfinite(miss):
             self.events.append(f"t={at.t_s:.3f}: no face sends the ball to {tuple(target_xy)}")
         want = np.asarray(at.pos) - (BALL.radius_m + PADDLE.blade_half_thickness_m) * n
         seg.paddle_shift = want - c.paddle_pos
         seg.face_turn = turn_between(n_clip, face * n)
-
-    def _face_starts(self, at: BallState, target_xy) -> list[tuple[np.ndarray, np.ndarray]]:
-        """The racket planner's shots to the target from `at` (flight times 0.35-1.1 s): (normal, racket
-        velocity) pairs, starting points for `_face`."""
-        if target_xy is None:
-            target_xy = far_half_centre(self.side)
-        plans = []
-        for t_flight in np.linspace(0.35, 1.1, 8):
-            plan = self.planner.plan_return(
-                at, tuple(target_xy), (float(t_flight),) * 2, max_ball_speed_mps=30.0
-            )
-            if plan is not None:
-                plans.append((np.asarray(plan.impact.normal), np.asarray(plan.impact.racket_vel)))
-        return plans
-
-    def _face(self, at: BallState, swing: np.ndarray, target_xy, toward: np.ndarray,
-              plans: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, float]:  # fmt: skip
-        """The face normal (toward the ball) that sends `at` to the target with a racket moving at `swing`,
-        and the landing miss. Searched from the clip's own face, from it tilted up and down, and from the
-        racket planner's shots (`plans`) whose racket speed along their normal is nearest the swing's; of
-        the faces that land within `face_tolerance_m` the one nearest the clip's wins (a far turn is what
-        the body falls over), else the one with the least miss plus `face_turn_cost_m_per_rad` x turn."""
-        toward = np.asarray(toward, float)
-        near = sorted(plans, key=lambda p: abs(float(np.dot(p[1], p[0])) - float(np.dot(swing, p[0]))))
-        side = np.cross(toward, [0.0, 0.0, 1.0])
-        side = side / max(float(np.linalg.norm(side)), 1e-9)
-        tilted = [_axis_turn(side, a) @ toward for a in (0.15, -0.15, 0.3, -0.3)]
-        best, best_cost = (toward, math.inf), math.inf
-        for n0 in [toward, *tilted, *(n for n, _ in near[:2])]:
-            n, miss = self.planner.face_for_swing(at, tuple(swing), tuple(target_xy), tuple(n0))
-            if not math.isfinite(miss):
-                continue
-            n = np.asarray(n, float)
-            turn = math.acos(float(np.clip(abs(n @ toward), -1.0, 1.0)))
-            cost = (
-                0.0 if miss <= self.cfg.face_tolerance_m else miss
-            ) + self.cfg.face_turn_cost_m_per_rad * turn
-            if cost < best_cost:
-                best, best_cost = (n, miss), cost
-            if miss <= self.cfg.face_tolerance_m and turn < math.radians(15.0):
-                break
-        return best
 
     def act(self, t_s: float, data: mujoco.MjData, paddle=None) -> StepLog:
         """One body step: this instant's command to the QP; torques written to the motors."""
@@ -484,6 +415,9 @@ class WholeBodyPlayer:
             "paddle_shift_m": float(np.linalg.norm(seg.paddle_shift)),
         }
 
+    def _face_starts(self, at: BallState, target_xy) -> list[tuple[np.ndarray, np.ndarray]]:
+        return planner_faces(self.planner, at, far_half_centre(self.side) if target_xy is None else target_xy)
+
     def _window_goal(self, t_s: float, s: TrackSample, seg: Segment) -> T.PaddleGoal:
         """The clip's paddle where the feet put it (moved with the stance offset) at the window's start,
         carried over `aim_ramp_s` onto the planner's contact (point and face) by a smooth ramp."""
@@ -491,7 +425,7 @@ class WholeBodyPlayer:
         u = float(np.clip((t_s - seg.t_contact_s + w.contact_before_s) / self.cfg.aim_ramp_s, 0.0, 1.0))
         u = u * u * (3.0 - 2.0 * u)
         stance = np.array([seg.com_offset[0], seg.com_offset[1], 0.0])
-        r = _partial_turn(seg.face_turn, u)
+        r = partial_turn(seg.face_turn, u)
         return T.PaddleGoal(s.paddle_pos + (1 - u) * stance + u * seg.paddle_shift, r @ s.paddle_rot, s.paddle_vel,
                             r @ s.paddle_angvel, s.paddle_acc, r @ s.paddle_angacc)  # fmt: skip
 
