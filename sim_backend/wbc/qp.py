@@ -46,6 +46,7 @@ class QPConfig:
     # that can still move instead of pressing one into its (soft) limit. 0 turns them off.
     limit_horizon_s: float = 0.02
     limit_margin_rad: float = 0.01
+    soft_feet_weight: float = 1e4  # fallback before dropping the torque limits (0: none)
     capture_margin_m: float = 0.01
     qacc_reg: float = 1e-4
     force_reg: float = 1e-7
@@ -210,6 +211,7 @@ class InverseDynamicsQP:
             rows_eq.append(np.hstack([j, np.zeros((6, nb))]))
             b_eq.append(-cfg.foot_damping_per_s * vel - jdq)
         a_eq, b_eq = np.vstack(rows_eq), np.concatenate(b_eq)
+        root_eq, root_b = a_eq[:6], b_eq[:6]  # the floating base alone (planted feet as costs: a fallback)
         # Inequalities by kind: torques, the force under each planted foot, the capture point.
         blocks = {
             "torque": (np.hstack([mass_matrix[6:], -jc_e[6:]]), -self.limits - h[6:], self.limits - h[6:])
@@ -251,6 +253,17 @@ class InverseDynamicsQP:
                 hess, grad, a_eq, b_eq, [v for k, v in blocks.items() if k != "capture"], lo_j, hi_j
             )
             status = "capture point dropped" if x is not None else status
+        if x is None and cfg.soft_feet_weight > 0 and len(a_eq) > 6:
+            # The planted feet's no-acceleration rows as a heavy cost instead, within the torque limits:
+            # a foot may then roll or slip a little where holding it still needs more torque than the
+            # motors have (after a fast stroke, measured: the torque limits were dropped on 75-135 of the
+            # 144 steps after the contacts of the forehand drives that fell).
+            w = cfg.soft_feet_weight
+            soft_h = hess + w * a_eq[6:].T @ a_eq[6:]
+            soft_g = grad - w * a_eq[6:].T @ b_eq[6:]
+            kept = [v for k, v in blocks.items() if k != "capture"]
+            x, _ = self._qp(soft_h, soft_g, root_eq, root_b, kept, lo_j, hi_j)
+            status = "feet soft" if x is not None else status
         if x is None:
             # Without the torque limits (the torques are then clipped) and the capture point; then
             # without the joint limits too (MuJoCo's own soft limits still hold the joints).

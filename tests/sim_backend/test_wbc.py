@@ -123,3 +123,33 @@ def test_a_step_without_a_solution_holds_the_body_and_logs_it(monkeypatch) -> No
     assert log.status.startswith("no solution") and body.failures == 1
     limits = np.array([g.force_limit_nm for g in joint_gains(p.config)])
     assert np.all(np.isfinite(d.ctrl)) and np.all(np.abs(d.ctrl[p.actuator_ids]) <= limits)
+
+
+def test_a_step_whose_planted_feet_cannot_be_held_still_keeps_the_torque_limits(monkeypatch) -> None:
+    # daqp finds nothing while the planted feet's no-acceleration rows are hard constraints (as after a
+    # fast stroke, when holding them needs more torque than the motors have): the QP keeps the floating
+    # base's equations and the torque limits and makes those rows a heavy cost, instead of clipping.
+    world = build_body_world([PlayerConfig()], motors=[True])
+    m, p = world.model, world.players[0]
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
+    ready = ClipTrack(load_clip(MOTIONS / "ready.npz"), PlayerConfig())
+    body = BodyController(m, p)
+    solve = body.qp._qp
+
+    def without_feet(hess, grad, a_eq, b_eq, blocks, lo, hi):
+        return (None, "daqp exit flag -1") if len(b_eq) > 6 else solve(hess, grad, a_eq, b_eq, blocks, lo, hi)
+
+    monkeypatch.setattr(body.qp, "_qp", without_feet)
+    log = body.step(0.0, d, Command(ready.sample(0.0)))
+    assert log.status == "feet soft"
+    sol = log.solution
+    assert np.max(np.abs(sol.root_residual)) < 1e-6  # still no external wrench
+    assert np.all(np.abs(sol.tau) <= body.qp.limits + 1e-9)
+    f = sol.forces
+    assert np.all(np.hypot(f[:, 0], f[:, 1]) <= MU * f[:, 2] + 1e-6)
+    assert np.all(f.reshape(2, 4, 3)[:, :, 2].sum(axis=1) >= body.qp.cfg.min_foot_force_n - 1e-6)
+    # The feet barely move in the plan: their rows weigh 1e4 against the tasks.
+    foot = body.qp.foot_geoms[0]
+    j, jdq = body.qp.jacobians(d, d.geom_xpos[foot], body.qp.foot_bodies[0], dot=True)
+    assert np.linalg.norm(j @ sol.qacc + jdq) < 1.0  # m/s^2 (and rad/s^2)
