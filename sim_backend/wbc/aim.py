@@ -15,22 +15,19 @@ from sim_backend.wbc.track import rotation_vector
 __all__ = ["axis_turn", "face_for_stroke", "partial_turn", "planner_faces", "turn_between"]
 
 
+def axis_turn(axis: np.ndarray, angle: float) -> np.ndarray:
+    """The rotation by `angle` about the unit `axis` (Rodrigues)."""
+    k = skew(axis)
+    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
+
+
 def partial_turn(r: np.ndarray, u: float) -> np.ndarray:
     """The rotation `u` of the way from identity to `r` (about `r`'s own axis)."""
     if u >= 1.0:
         return r
     v = rotation_vector(r) * u
     angle = float(np.linalg.norm(v))
-    if angle < 1e-9:
-        return np.eye(3)
-    kx = skew(v / angle)
-    return np.eye(3) + math.sin(angle) * kx + (1 - math.cos(angle)) * (kx @ kx)
-
-
-def axis_turn(axis: np.ndarray, angle: float) -> np.ndarray:
-    """The rotation by `angle` about the unit `axis` (Rodrigues)."""
-    k = skew(axis)
-    return np.eye(3) + math.sin(angle) * k + (1 - math.cos(angle)) * (k @ k)
+    return np.eye(3) if angle < 1e-9 else axis_turn(v / angle, angle)
 
 
 def turn_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -388,7 +388,3 @@ def summary(entries: dict[str, dict]) -> dict:
             elif v:
                 s["contact_speed_mps"] = [round(min(v), 2), round(float(np.median(v)), 2), round(max(v), 2)]
     return out
-
-
-def load_manifest(directory: str | Path = FEASIBLE_MOTIONS) -> dict:
-    return json.loads((Path(directory) / MANIFEST).read_text())
