@@ -178,7 +178,11 @@ class WholeBodyPlayer:
     def track(self, stroke: Stroke, pace: float = 1.0) -> ClipTrack:
         key = (id(stroke), pace)
         if key not in self._tracks:
-            self._tracks[key] = ClipTrack(stroke.clip, self.library.config, self.kin, pace)
+            self._tracks[key] = (
+                ClipTrack(stroke.clip, self.library.config, self.kin)
+                if pace == 1.0
+                else self.track(stroke).paced(pace)
+            )
         return self._tracks[key]
 
     def feet_now(self, data: mujoco.MjData) -> np.ndarray:

@@ -3,6 +3,8 @@ centre of mass, the paddle's pose and motion and the feet's, placed on the floor
 
 from __future__ import annotations
 
+import copy
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -71,6 +73,19 @@ class ClipTrack:
         self.feet_pos, self.feet_rot = feet_pos, feet_rot
         self.duration_s = (self.n - 1) / self.fps
 
+    def paced(self, speed: float) -> ClipTrack:
+        """This track played at `speed` times its pace, without its forward kinematics again: positions
+        stay, every rate scales with `speed` and every acceleration with its square (what a track built
+        with that speed computes, to round-off)."""
+        k = float(speed) / self.speed
+        out = copy.copy(self)
+        out.speed, out.fps, out.duration_s = float(speed), self.fps * k, self.duration_s / k
+        for name in ("qvel", "com_vel", "paddle_vel", "paddle_angvel"):
+            setattr(out, name, getattr(self, name) * k)
+        for name in ("qacc", "com_acc", "paddle_acc", "paddle_angacc"):
+            setattr(out, name, getattr(self, name) * (k * k))
+        return out
+
     def sample(self, t_clip_s: float, yaw: float = 0.0, shift=(0.0, 0.0, 0.0)) -> TrackSample:
         """The clip at clip time `t_clip_s` (held before 0 and after its end), turned by `yaw` about the
         world z axis and then shifted by `shift`."""
@@ -113,18 +128,20 @@ class ClipTrack:
 
 
 def rotation_vector(r: np.ndarray) -> np.ndarray:
-    """The axis-angle vector of rotation matrix `r` (angle in [0, pi])."""
-    cos = np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)
-    angle = float(np.arccos(cos))
-    axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
-    s = np.linalg.norm(axis)
+    """The axis-angle vector of rotation matrix `r` (angle in [0, pi]). Scalar arithmetic: it runs several
+    times per body step, where numpy's per-call overhead on 3-vectors dominated."""
+    cos = min(1.0, max(-1.0, (float(r[0, 0]) + float(r[1, 1]) + float(r[2, 2]) - 1.0) / 2.0))
+    angle = math.acos(cos)
+    ax, ay, az = float(r[2, 1] - r[1, 2]), float(r[0, 2] - r[2, 0]), float(r[1, 0] - r[0, 1])
+    s = math.sqrt(ax * ax + ay * ay + az * az)
     if s < 1e-9:
         if angle < 1e-6:
             return np.zeros(3)
         # Near pi: the axis from the symmetric part.
         w, v = np.linalg.eigh((r + r.T) / 2.0)
         return v[:, np.argmax(w)] * angle
-    return axis / s * angle
+    k = angle / s
+    return np.array([ax * k, ay * k, az * k])
 
 
 class ClipKinematics(ReferenceKinematics):

@@ -16,7 +16,7 @@ from sim_backend.wbc.body import BodyController, Command
 from sim_backend.wbc.clip_play import play_clip
 from sim_backend.wbc.footsteps import FootStep, StepTiming, plan_steps, steps_needed
 from sim_backend.wbc.qp import convex_hull, polygon_halfplanes, pyramid
-from sim_backend.wbc.track import ClipTrack
+from sim_backend.wbc.track import ClipTrack, rotation_vector
 from sim_backend.world.body_world import READY_KEY, build_body_world
 from sim_backend.world.humanoid import PlayerConfig, joint_gains
 
@@ -153,3 +153,17 @@ def test_a_step_whose_planted_feet_cannot_be_held_still_keeps_the_torque_limits(
     foot = body.qp.foot_geoms[0]
     j, jdq = body.qp.jacobians(d, d.geom_xpos[foot], body.qp.foot_bodies[0], dot=True)
     assert np.linalg.norm(j @ sol.qacc + jdq) < 1.0  # m/s^2 (and rad/s^2)
+
+
+def test_rotation_vector_recovers_axis_and_angle_of_rodrigues_rotations() -> None:
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        angle = rng.uniform(0.0, np.pi - 1e-3)
+        k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+        r = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * (k @ k)  # Rodrigues, written out here
+        assert np.allclose(rotation_vector(r), axis * angle, atol=1e-9)
+    assert np.allclose(rotation_vector(np.eye(3)), 0.0)
+    half_turn = np.diag([1.0, -1.0, -1.0])  # pi about x: the axis from the symmetric part
+    assert np.allclose(np.abs(rotation_vector(half_turn)), [np.pi, 0.0, 0.0])
