@@ -39,6 +39,7 @@ class ClipResult:
     steps: int
     statuses: dict[str, int] = field(default_factory=dict)
     end_speed: float = 0.0  # the largest |qvel| (m/s or rad/s) at the end: at rest or not
+    timestep_s: float = 0.0  # the body step the clip was played at (what `record` holds one qpos per)
 
 
 def play_clip(clip: MotionClip, config: PlayerConfig = PlayerConfig(), kin: ClipKinematics | None = None,
@@ -105,7 +106,7 @@ def play_clip(clip: MotionClip, config: PlayerConfig = PlayerConfig(), kin: Clip
         speed * float(np.linalg.norm(clip.paddle_vel[clip.contact_frame])) if clip.contact_frame >= 0 else 0.0
     )
     return ClipResult(str(clip.meta.get("name", "")), clip.skill, pos_err, face_err, vel_err, contact_speed, slide, fell,
-                      peak, residual, cone, steps, statuses, end_speed)  # fmt: skip
+                      peak, residual, cone, steps, statuses, end_speed, float(m.opt.timestep))  # fmt: skip
 
 
 def _paddle_at(m, d, p, clip: MotionClip, speed: float, shift: np.ndarray) -> tuple[float, float, float]:

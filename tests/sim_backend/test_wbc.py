@@ -24,6 +24,15 @@ MOTIONS = Path(__file__).resolve().parents[2] / "presets" / "motions"
 MU = 0.8
 
 
+def _standing():
+    """One player on motors in the ready keyframe, its controller and the ready clip's track."""
+    world = build_body_world([PlayerConfig()], motors=[True])
+    m, p = world.model, world.players[0]
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
+    return m, p, d, BodyController(m, p), ClipTrack(load_clip(MOTIONS / "ready.npz"), PlayerConfig())
+
+
 def test_pyramid_edges_and_support_polygon_by_hand() -> None:
     e = pyramid(MU)
     # Every edge has unit normal part and tangential part mu along one axis: |f_t| <= mu f_n for any mix.
@@ -38,12 +47,7 @@ def test_pyramid_edges_and_support_polygon_by_hand() -> None:
 
 def test_standing_balances_a_35_newton_push_with_zero_external_wrench() -> None:
     # The ready stance under ASE's PD gains topples at a 35 N push (../shared/FACTS.md); this one stands.
-    world = build_body_world([PlayerConfig()], motors=[True])
-    m, p = world.model, world.players[0]
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
-    body = BodyController(m, p)
-    ready = ClipTrack(load_clip(MOTIONS / "ready.npz"), PlayerConfig())
+    m, p, d, body, ready = _standing()
     limits = np.array([g.force_limit_nm for g in joint_gains(p.config)])
     edges = pyramid(body.qp.cfg.friction)
     for _ in range(int(2.0 / m.opt.timestep)):
@@ -111,12 +115,7 @@ def test_the_balance_plan_is_a_pendulum_at_rest_over_its_last_support() -> None:
 
 
 def test_a_step_without_a_solution_holds_the_body_and_logs_it(monkeypatch) -> None:
-    world = build_body_world([PlayerConfig()], motors=[True])
-    m, p = world.model, world.players[0]
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
-    body = BodyController(m, p)
-    ready = ClipTrack(load_clip(MOTIONS / "ready.npz"), PlayerConfig())
+    m, p, d, body, ready = _standing()
     # The solver finds nothing, with or without the limits (as daqp says of an infeasible problem).
     monkeypatch.setattr(body.qp, "_qp", lambda *args: (None, "daqp exit flag -1"))
     log = body.step(0.0, d, Command(ready.sample(0.0)))
@@ -129,12 +128,7 @@ def test_a_step_whose_planted_feet_cannot_be_held_still_keeps_the_torque_limits(
     # daqp finds nothing while the planted feet's no-acceleration rows are hard constraints (as after a
     # fast stroke, when holding them needs more torque than the motors have): the QP keeps the floating
     # base's equations and the torque limits and makes those rows a heavy cost, instead of clipping.
-    world = build_body_world([PlayerConfig()], motors=[True])
-    m, p = world.model, world.players[0]
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
-    ready = ClipTrack(load_clip(MOTIONS / "ready.npz"), PlayerConfig())
-    body = BodyController(m, p)
+    m, p, d, body, ready = _standing()
     solve = body.qp._qp
 
     def without_feet(hess, grad, a_eq, b_eq, blocks, lo, hi):

@@ -156,8 +156,7 @@ def filter_clip(clip: MotionClip, paces: Sequence[float] = PACES, kin: ClipKinem
         log(f"{name} at {pace:.2f}: {why or 'kept'}")
         if why:
             continue
-        dt = build_body_world([config], motors=[True]).model.opt.timestep
-        qpos, frame, t0 = resample(clip, np.array(rec), dt, pace)
+        qpos, frame, t0 = resample(clip, np.array(rec), r.timestep_s, pace)
         # MuJoCo's joint limits are soft: the body may have pressed a joint slightly past one.
         lo, hi = joint_ranges_rad(config).T
         clamp = float(np.max(np.maximum(qpos[:, 7:] - hi, lo - qpos[:, 7:]).clip(min=0.0)))
