@@ -8,11 +8,26 @@ import math
 
 import numpy as np
 
-from sim_backend.ballistics.flight import BallState
+from sim_backend.ballistics.flight import BallState, landing
+from sim_backend.ballistics.racket import hit
 from sim_backend.wbc.qp import skew
 from sim_backend.wbc.track import rotation_vector
+from sim_backend.world.dimensions import TABLE
 
-__all__ = ["axis_turn", "face_for_stroke", "partial_turn", "planner_faces", "turn_between"]
+__all__ = [
+    "axis_turn",
+    "face_for_stroke",
+    "in_safe_court",
+    "landing_xy",
+    "partial_turn",
+    "planner_faces",
+    "turn_between",
+]
+
+# Aimed faces must land this far inside the far half's lines (and this + 0.2 m beyond the net).
+SAFE_MARGIN_M = 0.15
+# Depths (m beyond the net) the face search also aims at, on the target's line, when deeper than it.
+DEEP_AIMS_M = (0.8, 0.95, 1.1)
 
 
 def axis_turn(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -52,29 +67,77 @@ def planner_faces(planner, at: BallState, target_xy) -> list[tuple[np.ndarray, n
     return plans
 
 
+def landing_xy(planner, at: BallState, swing, n) -> tuple[float, float] | None:
+    """Where the ball `at`, struck by a racket with normal `n` moving at `swing`, first comes down (None
+    when it does not clear the net by the planner's margin or never lands)."""
+    imp = hit(at.vel, at.spin, tuple(n), tuple(swing), planner.physics.paddle_restitution,
+              planner.physics.paddle_friction)  # fmt: skip
+    land, clearance = landing(BallState(at.t_s, at.pos, imp.vel_out, imp.spin_out), aero=planner.aero)
+    if land is None or clearance <= planner.config.min_net_clearance_m:
+        return None
+    return (float(land.pos[0]), float(land.pos[1]))
+
+
+def in_safe_court(xy, far_sign: float, margin_m: float = SAFE_MARGIN_M) -> bool:
+    """Whether `xy` lies on the far half (the side of `far_sign`) at least `margin_m` inside its lines and
+    `margin_m` + 0.2 m beyond the net."""
+    x = far_sign * xy[0]
+    return margin_m + 0.2 <= x <= TABLE.length_m / 2 - margin_m and abs(xy[1]) <= TABLE.width_m / 2 - margin_m
+
+
 def face_for_stroke(planner, at: BallState, swing: np.ndarray, target_xy, toward: np.ndarray,
                     plans: list[tuple[np.ndarray, np.ndarray]], tolerance_m: float = 0.15,
-                    turn_cost_m_per_rad: float = 0.3) -> tuple[np.ndarray, float]:  # fmt: skip
-    """The face normal (toward the ball) that sends `at` to the target with a racket moving at `swing`,
-    and the landing miss. Searched (`planner.face_for_swing`) from the clip's own face `toward`, from it
-    tilted 9 and 17 degrees up and down, and from the planner's shots (`plans`) whose racket speed along
-    their normal is nearest the swing's; of the faces that land within `tolerance_m` the one nearest the
-    clip's wins, else the one with the least miss plus `turn_cost_m_per_rad` x its turn."""
+                    turn_cost_m_per_rad: float = 1.0, max_turn_rad: float = math.pi) -> tuple[np.ndarray, float]:  # fmt: skip
+    """The face normal (toward the ball) that sends `at` to the far half with a racket moving at `swing`,
+    as near the target as a face near the clip's own allows, and the landing miss.
+
+    Candidates come from `planner.face_for_swing` aimed at the target from the clip's face `toward`, from
+    it tilted 9 and 17 degrees up and down and from the planner's shots (`plans`) whose racket speed along
+    their normal is nearest the swing's; and aimed, from the clip's face, at points between where the
+    clip's face itself lands and the target (a drive's swing sends a ball deep: its face would have to turn
+    60-90 degrees to land it short, and that turn is what the body falls over). Faces landing outside the
+    safe court (`in_safe_court`) or turned more than `max_turn_rad` from the clip's are refused; of the
+    rest the least miss beyond `tolerance_m` plus `turn_cost_m_per_rad` x the turn wins. None found: the
+    clip's face and an infinite miss."""
     toward = np.asarray(toward, float)
+    target = np.asarray(target_xy, float)
+    far = 1.0 if target[0] >= 0 else -1.0
+    best, best_cost = (toward, math.inf), math.inf
+
+    def evaluate(n: np.ndarray) -> bool:
+        """Score the face `n`; True when it is on target with a small turn (the search can stop)."""
+        nonlocal best, best_cost
+        land = landing_xy(planner, at, swing, n)
+        if land is None or not in_safe_court(land, far):
+            return False
+        miss = float(np.hypot(land[0] - target[0], land[1] - target[1]))
+        turn = math.acos(float(np.clip(abs(n @ toward), -1.0, 1.0)))
+        if turn > max_turn_rad:
+            return False
+        cost = (0.0 if miss <= tolerance_m else miss) + turn_cost_m_per_rad * turn
+        if cost < best_cost:
+            best, best_cost = (n, miss), cost
+        return miss <= tolerance_m and turn < math.radians(15.0)
+
+    def consider(n0: np.ndarray, aim_xy) -> bool:
+        # Aimed through the net (the flight ignores it), so that a start in the net still has a landing to
+        # follow; `evaluate` then refuses what does not clear it.
+        n, _ = planner.face_for_swing(at, tuple(swing), tuple(aim_xy), tuple(n0), over_net=False)
+        return evaluate(np.asarray(n, float))
+
+    if consider(toward, target):
+        return best
+    # Deeper aims on the target's line: a drive's swing sends the ball deep, and the face that would land
+    # it short is turned 60-90 degrees from the clip's (what the body falls over).
+    deep = TABLE.length_m / 2 - SAFE_MARGIN_M - 0.05
+    for x in DEEP_AIMS_M:
+        if x > far * target[0] and x <= deep:
+            consider(toward, (far * x, target[1]))
     near = sorted(plans, key=lambda p: abs(float(np.dot(p[1], p[0])) - float(np.dot(swing, p[0]))))
     side = np.cross(toward, [0.0, 0.0, 1.0])
     side = side / max(float(np.linalg.norm(side)), 1e-9)
     tilted = [axis_turn(side, a) @ toward for a in (0.15, -0.15, 0.3, -0.3)]
-    best, best_cost = (toward, math.inf), math.inf
-    for n0 in [toward, *tilted, *(n for n, _ in near[:2])]:
-        n, miss = planner.face_for_swing(at, tuple(swing), tuple(target_xy), tuple(n0))
-        if not math.isfinite(miss):
-            continue
-        n = np.asarray(n, float)
-        turn = math.acos(float(np.clip(abs(n @ toward), -1.0, 1.0)))
-        cost = (0.0 if miss <= tolerance_m else miss) + turn_cost_m_per_rad * turn
-        if cost < best_cost:
-            best, best_cost = (n, miss), cost
-        if miss <= tolerance_m and turn < math.radians(15.0):
+    for n0 in [*tilted, *(n for n, _ in near[:2])]:
+        if consider(n0, target):
             break
     return best

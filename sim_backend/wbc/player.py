@@ -64,14 +64,17 @@ class WbcPlayerConfig:
     com_drop_per_m: float = 0.5  # lower the CoM this much per metre of extra front-back stagger
     weights: T.TaskWeights = T.TaskWeights()
     feasible: bool = True  # play the feasible library's strokes (presets/motions_feasible) where it has them
-    # Each stroke is played at the fastest of these paces whose aimed face is within `max_face_turn_deg`
-    # of the clip's own face at the contact (else at the one turning it least): a fast swing aimed at a
-    # short target needs a glancing face far from the clip's, and the ~80 deg turns that took fell
-    # (measured over 100 drill balls: the falls' median turn 80-87 deg, the standing strokes' 20-35 deg).
+    # Each stroke is played at the fastest of these paces whose aimed face lands on target within
+    # `max_face_turn_deg` of the clip's own face at the contact (else at the one with the least miss plus
+    # `face_turn_cost_m_per_rad` x turn): a fast swing aimed at a short target needs a glancing face far
+    # from the clip's, and the ~80 deg turns that took fell (100 drill balls: the falls' median turn
+    # 80-87 deg, the standing strokes' 20-35 deg). Faces are also aimed deeper than a short target
+    # (`face_for_stroke`); none turns more than `face_turn_limit_deg`.
     swing_paces: tuple[float, ...] = (1.0, 0.85, 0.7, 0.55)
     max_face_turn_deg: float = 40.0
     face_tolerance_m: float = 0.15  # an aimed face landing this close to the target counts as on target
-    face_turn_cost_m_per_rad: float = 0.3  # landing miss traded for the face's turn from the clip's
+    face_turn_cost_m_per_rad: float = 1.0  # landing miss traded for the face's turn from the clip's
+    face_turn_limit_deg: float = 50.0  # no aimed face turns further from the clip's (else the clip's face)
 
 
 @dataclass
@@ -88,6 +91,7 @@ class Segment:
     t_contact_s: float = math.nan
     paddle_shift: np.ndarray = field(default_factory=lambda: np.zeros(3))  # window goal minus clip paddle
     face_turn: np.ndarray = field(default_factory=lambda: np.eye(3))
+    aim_miss_m: float = 0.0  # the aimed face's predicted landing miss
     n_steps: int = 0
     clip_feet: np.ndarray | None = None  # the clip's soles at its first frame, placed
     slow_from_s: float = math.inf
@@ -307,12 +311,18 @@ class WholeBodyPlayer:
                           slow_from_s=choice.t_contact_s + self.cfg.weights.contact_after_s,
                           slow=self.cfg.follow_through_pace)  # fmt: skip
             self._aim(seg, choice, target_xy, normal, starts)
-            turn = math.degrees(float(np.linalg.norm(rotation_vector(seg.face_turn))))
-            if best is None or turn < best[0]:
-                best = (turn, seg)
-            if turn <= self.cfg.max_face_turn_deg:
+            turn = float(np.linalg.norm(rotation_vector(seg.face_turn)))
+            over = seg.aim_miss_m if seg.aim_miss_m > self.cfg.face_tolerance_m else 0.0
+            cost = over + self.cfg.face_turn_cost_m_per_rad * turn
+            if best is None or cost < best[0]:
+                best = (cost, seg)
+            if over == 0.0 and math.degrees(turn) <= self.cfg.max_face_turn_deg:
                 break
         seg = best[1]
+        if not math.isfinite(seg.aim_miss_m):
+            aim = far_half_centre(self.side) if target_xy is None else target_xy
+            self.events.append(f"t={choice.t_contact_s:.3f}: no face within {self.cfg.face_turn_limit_deg:.0f} deg of "
+                               f"the clip's lands the ball on the far half (target {tuple(np.round(aim, 2))})")  # fmt: skip
         self._switch(now_s, seg, float(np.clip(seg.t0_s - now_s, 0.1, self.cfg.blend_s)))
 
     def _aim(self, seg: Segment, choice: StrokeChoice, target_xy, normal: np.ndarray | None = None,
@@ -331,13 +341,13 @@ class WholeBodyPlayer:
         else:
             plans = starts if starts is not None else self._face_starts(at, target_xy)
             n, miss = face_for_stroke(self.planner, at, swing, target_xy, toward, plans,
-                                      self.cfg.face_tolerance_m, self.cfg.face_turn_cost_m_per_rad)  # fmt: skip
+                                      self.cfg.face_tolerance_m, self.cfg.face_turn_cost_m_per_rad,
+                                      math.radians(self.cfg.face_turn_limit_deg))  # fmt: skip
         face = 1.0 if np.dot(n, n_clip) > 0 else -1.0
-        if not math.isfinite(miss):
-            self.events.append(f"t={at.t_s:.3f}: no face sends the ball to {tuple(target_xy)}")
         want = np.asarray(at.pos) - (BALL.radius_m + PADDLE.blade_half_thickness_m) * n
         seg.paddle_shift = want - c.paddle_pos
         seg.face_turn = turn_between(n_clip, face * n)
+        seg.aim_miss_m = miss
 
     def act(self, t_s: float, data: mujoco.MjData, paddle=None) -> StepLog:
         """One body step: this instant's command to the QP; torques written to the motors."""

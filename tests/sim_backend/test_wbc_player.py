@@ -142,3 +142,33 @@ def test_a_match_on_the_whole_body_controller_serves_and_plays() -> None:
     assert hits and hits[0].get("player") == 0
     ended = [e for e in rec.events if e["kind"] in ("point", "void")]
     assert ended and all(e["kind"] == "point" or e["reason"].startswith("fall") for e in ended)
+
+
+def test_a_fast_drive_aimed_short_keeps_its_face_near_the_clip_and_lands_on_the_far_half() -> None:
+    """A forehand drive's swing (6.1 m/s, 38 degrees up: the clip at 0.7 of its pace; a drill ball met
+    16 cm above the table, behind the end line) sends the ball deep: landing it 0.59 m beyond the net
+    takes a glancing face turned ~75 degrees from the clip's, the turn the body fell over. The search
+    trades that for a face within 40 degrees that lands on the far half, deeper: checked here by flying
+    the struck ball with the predictor (table bounces, net crossing), not the search's landing estimate."""
+    from sim_backend.ballistics.flight import BallState, predict
+    from sim_backend.ballistics.planner import RacketPlanner
+    from sim_backend.ballistics.racket import hit
+    from sim_backend.wbc.aim import face_for_stroke
+    from sim_backend.world.dimensions import TABLE
+
+    physics = BallPhysics()
+    at = BallState(0.0, (-1.44, -0.48, 0.93), (-3.97, -0.29, 1.40), (6.0, -98.0, 18.0))
+    swing = 0.7 * np.array([5.82, 3.63, 5.41])
+    toward = np.array([0.88, 0.32, -0.35])
+    toward /= np.linalg.norm(toward)
+    n, miss = face_for_stroke(RacketPlanner(physics), at, swing, (0.59, 0.45), toward, [])
+    assert math.isfinite(miss)
+    assert math.degrees(math.acos(abs(float(n @ toward)))) <= 40.0
+    imp = hit(at.vel, at.spin, tuple(n), tuple(swing), physics.paddle_restitution, physics.paddle_friction)
+    flight = predict(
+        BallState(0.0, at.pos, imp.vel_out, imp.spin_out), physics, duration_s=2.0, max_bounces=1
+    )
+    assert flight.net_clearance_m is not None and flight.net_clearance_m > 0.0
+    (bounce,) = flight.bounces
+    x, y = bounce.state.pos[:2]
+    assert bounce.side == 1 and 0.0 < x < TABLE.length_m / 2 and abs(y) < TABLE.width_m / 2
