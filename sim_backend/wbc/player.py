@@ -70,7 +70,7 @@ class WbcPlayerConfig:
     # from the clip's, and the ~80 deg turns that took fell (100 drill balls: the falls' median turn
     # 80-87 deg, the standing strokes' 20-35 deg). Faces are also aimed deeper than a short target
     # (`face_for_stroke`); none turns more than `face_turn_limit_deg`.
-    swing_paces: tuple[float, ...] = (1.0, 0.85, 0.7, 0.55)
+    swing_paces: tuple[float, ...] = (1.0, 0.85, 0.7, 0.55, 0.4)
     max_face_turn_deg: float = 40.0
     face_tolerance_m: float = 0.15  # an aimed face landing this close to the target counts as on target
     face_turn_cost_m_per_rad: float = 1.0  # landing miss traded for the face's turn from the clip's
