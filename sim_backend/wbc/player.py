@@ -50,7 +50,9 @@ class WbcPlayerConfig:
     limits: BallControlLimits = BallControlLimits(
         max_shift_m=0.9, max_shift_speed_mps=3.0, max_aim_yaw_rad=0.15, max_late_s=0.15
     )
-    timing: StepTiming = StepTiming(shift_s=0.1, swing_s=0.27, settle_s=0.05, min_move_m=0.05, max_step_m=0.4)
+    # A 0.16 s weight shift before each lift (0.1 tipped the body toward the swing foot while the stroke's
+    # backswing ran: 100 drill balls, seeds 0 and 1, 79 / 69 returned with 0.1, 85 / 72 with 0.16).
+    timing: StepTiming = StepTiming(shift_s=0.16, swing_s=0.27, settle_s=0.05, min_move_m=0.05, max_step_m=0.4)
     steps_before_contact_s: float = 0.3  # feet planted from this long before a contact
     blend_s: float = 0.25  # posture blend into a new stroke (shorter when the stroke starts sooner)
     recover_after_s: float = 0.15  # after a stroke clip ends, back to the ready stance
@@ -322,7 +324,7 @@ class WholeBodyPlayer:
         if not math.isfinite(seg.aim_miss_m):
             aim = far_half_centre(self.side) if target_xy is None else target_xy
             self.events.append(f"t={choice.t_contact_s:.3f}: no face within {self.cfg.face_turn_limit_deg:.0f} deg of "
-                               f"the clip's lands the ball on the far half (target {tuple(np.round(aim, 2))})")  # fmt: skip
+                               f"the clip's lands the ball on the far half (target {float(aim[0]):.2f}, {float(aim[1]):.2f})")  # fmt: skip
         self._switch(now_s, seg, float(np.clip(seg.t0_s - now_s, 0.1, self.cfg.blend_s)))
 
     def _aim(self, seg: Segment, choice: StrokeChoice, target_xy, normal: np.ndarray | None = None,
