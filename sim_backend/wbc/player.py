@@ -52,7 +52,9 @@ class WbcPlayerConfig:
     )
     # A 0.16 s weight shift before each lift (0.1 tipped the body toward the swing foot while the stroke's
     # backswing ran: 100 drill balls, seeds 0 and 1, 79 / 69 returned with 0.1, 85 / 72 with 0.16).
-    timing: StepTiming = StepTiming(shift_s=0.16, swing_s=0.27, settle_s=0.05, min_move_m=0.05, max_step_m=0.4)
+    timing: StepTiming = StepTiming(
+        shift_s=0.16, swing_s=0.27, settle_s=0.05, min_move_m=0.05, max_step_m=0.4
+    )
     steps_before_contact_s: float = 0.3  # feet planted from this long before a contact
     blend_s: float = 0.25  # posture blend into a new stroke (shorter when the stroke starts sooner)
     recover_after_s: float = 0.15  # after a stroke clip ends, back to the ready stance
