@@ -38,8 +38,8 @@ def authored_shift(stroke: Stroke) -> np.ndarray:
 
 def whole_body_library(authored: StrokeLibrary, directory: str | Path = FEASIBLE_MOTIONS) -> StrokeLibrary:
     """The feasible library's strokes and ready stance for `authored`'s player; a skill with no feasible
-    stroke (the smash: none stands at any pace) keeps the authored strokes (played at the player's pace
-    for it), and the footwork is the authored one. Without the feasible library: `authored` itself."""
+    stroke keeps the authored strokes (played at the player's pace for it), and the footwork is the
+    authored one. Without the feasible library: `authored` itself."""
     directory = Path(directory)
     if not (directory / "manifest.json").exists():
         return authored

@@ -68,7 +68,9 @@ def test_the_shipped_library_lists_only_clips_that_pass_the_gate(manifest: dict)
             assert gap.passed, (name, gap)
 
 
-@pytest.mark.parametrize("name", ["backhand_drive_05", "forehand_drive_04", "backhand_push_07"])
+@pytest.mark.parametrize(
+    "name", ["backhand_drive_05", "forehand_drive_04", "backhand_push_07", "forehand_smash_03"]
+)
 def test_a_feasible_clip_replayed_in_place_stands_with_its_feet_down(name: str, manifest: dict) -> None:
     if not any(e["name"] == name for e in manifest["clips"]):
         pytest.fail(f"{name} is not in the feasible library")
@@ -86,13 +88,25 @@ def test_the_whole_body_player_plays_feasible_strokes_and_paces_only_the_authore
     lib = whole_body_library(authored)
     assert is_feasible(lib.ready)
     for skill, strokes in lib.strokes.items():
-        assert strokes, skill
-        if skill == "forehand_smash":  # no smash stands at any pace: the authored ones remain
-            assert not any(is_feasible(s) for s in strokes)
-        else:
-            assert all(is_feasible(s) for s in strokes)
+        assert strokes and all(is_feasible(s) for s in strokes), skill
     paced = paced_library(lib, {"forehand_drive": 0.5, "forehand_smash": 0.5})
     fd, fd_paced = lib.strokes["forehand_drive"][0], paced.strokes["forehand_drive"][0]
     assert fd_paced.contact_s == fd.contact_s  # already at the pace the body held
-    sm, sm_paced = lib.strokes["forehand_smash"][0], paced.strokes["forehand_smash"][0]
+    sm = authored.strokes["forehand_smash"][0]
+    sm_paced = paced_library(authored, {"forehand_smash": 0.5}).strokes["forehand_smash"][0]
     assert sm_paced.contact_s == pytest.approx(2 * sm.contact_s)
+
+
+def test_the_feasible_smash_is_the_fastest_stroke(manifest: dict) -> None:
+    """The re-authored smash (WHOLE_BODY_SMASH): its paddle at the contact frame, measured on the shipped
+    clips' own paddle velocities, reaches 10 m/s and is faster at the median than every other skill's."""
+    speeds: dict[str, list[float]] = {}
+    for e in manifest["clips"]:
+        clip = load_clip(FEASIBLE_MOTIONS / e["file"])
+        if clip.contact_frame >= 0:
+            speeds.setdefault(clip.skill, []).append(
+                float(np.linalg.norm(clip.paddle_vel[clip.contact_frame]))
+            )
+    smash = speeds.pop("forehand_smash")
+    assert len(smash) >= 10 and max(smash) >= 10.0
+    assert all(np.median(smash) > np.median(v) for v in speeds.values())

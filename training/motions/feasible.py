@@ -44,11 +44,14 @@ from sim_backend.wbc.track import ClipKinematics, ClipTrack
 from sim_backend.world.body_world import build_body_world
 from sim_backend.world.dimensions import GRAVITY_MPS2
 from sim_backend.world.humanoid import PlayerConfig, joint_ranges_rad
+from training.motions.build import LibraryEntry, build_clip
 from training.motions.kinematics import make_clip, player_model
 from training.motions.quality import clip_quality
+from training.motions.stroke_templates import WHOLE_BODY_SMASH
+from training.motions.strokes import plan_stroke, variations
 
 MANIFEST = "manifest.json"
-FILTER_VERSION = 1
+FILTER_VERSION = 2  # 2: the smash from WHOLE_BODY_SMASH
 PACES = (1.0, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 0.65, 0.6, 0.55, 0.5)
 TORQUE_FRACTION = 0.8  # of the motors' limits (the issue's margin for playing a clip away from home)
 # The QP keeps each joint able to stop at its limit within this horizon (QPConfig.limit_horizon_s): short,
@@ -276,17 +279,28 @@ def _entry(
     return e
 
 
-def _filter_one(path: Path) -> tuple[str, MotionClip | None, dict]:
-    clip = load_clip(path)
+SMASH = "forehand_smash"
+SMASH_GENERATOR = "training.motions.strokes (WHOLE_BODY_SMASH)"
+
+
+def whole_body_smash(name: str) -> MotionClip:
+    """The smash variation `name` (forehand_smash_NN) planned from WHOLE_BODY_SMASH: the feasible library's
+    source for the smash (no authored smash stands in place at any pace; stroke_templates.py says why)."""
+    v = next(v for v in variations(SMASH, WHOLE_BODY_SMASH) if v.name == name)
+    return build_clip(
+        LibraryEntry(name, SMASH_GENERATOR, v.index, lambda pm: plan_stroke(pm, v, WHOLE_BODY_SMASH))
+    )
+
+
+def _filter_one(item: Path | str) -> tuple[str, MotionClip | None, dict]:
+    """Filter and gate one source: a clip file, or the name of a WHOLE_BODY_SMASH variation."""
+    clip = load_clip(item) if isinstance(item, Path) else whole_body_smash(item)
+    stem = item.stem if isinstance(item, Path) else item
     paces = PACES if clip.contact_frame >= 0 else (1.0,)
     out, attempts = filter_clip(clip, paces, ClipKinematics(clip.config))
     gap = inverse_dynamics_gap(out) if out is not None else None
     source = inverse_dynamics_gap(clip) if clip.contact_frame >= 0 else None
-    return (
-        path.stem,
-        (out if out is not None and gap.passed else None),
-        _entry(path.stem, out, attempts, gap, source),
-    )
+    return stem, (out if out is not None and gap.passed else None), _entry(stem, out, attempts, gap, source)
 
 
 def _logged(results, log):
@@ -310,13 +324,20 @@ def build_feasible(src_dir: str | Path = DEFAULT_MOTIONS, out_dir: str | Path = 
         for pth in sorted(src_dir.glob("*.npz"))
         if pth.stem == "ready" or load_clip(pth).contact_frame >= 0
     ]
+    # The smash comes from its re-authored template, not from src_dir's authored clips.
+    items: list[Path | str] = [pth for pth in paths if not pth.stem.startswith(SMASH + "_")]
+    items += [v.name for v in variations(SMASH, WHOLE_BODY_SMASH)]
     if names:
-        paths = [pth for pth in paths if pth.stem in set(names) or pth.stem == "ready"]
+        items = [
+            it
+            for it in items
+            if (it.stem if isinstance(it, Path) else it) in set(names) or it == src_dir / "ready.npz"
+        ]
     start = time.perf_counter()
     clips: dict[str, MotionClip] = {}
     entries: dict[str, dict] = {}
     with ProcessPoolExecutor(max(jobs, 1)) as pool:
-        results = pool.map(_filter_one, paths)
+        results = pool.map(_filter_one, items)
         done = [(stem, out, entry) for stem, out, entry in _logged(results, log)]
     for stem, out, entry in done:
         entries[stem] = entry
@@ -342,6 +363,7 @@ def build_feasible(src_dir: str | Path = DEFAULT_MOTIONS, out_dir: str | Path = 
         "versions": {pkg: version(pkg) for pkg in ("daqp", "mujoco", "numpy")},
         "filter_version": FILTER_VERSION,
         "source": str(src_dir.name),
+        "smash_source": SMASH_GENERATOR,
         "paces": list(PACES),
         "torque_fraction": TORQUE_FRACTION,
         "limit_horizon_s": LIMIT_HORIZON_S,

@@ -7,7 +7,7 @@ left), z above the floor. Angles are radians; a positive yaw turns the player to
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 Vec3 = tuple[float, float, float]
 # Free-arm offsets from the ready pose: shoulder x, y, z and elbow (rad).
@@ -223,3 +223,28 @@ TEMPLATES: dict[str, StrokeTemplate] = {
         yaw_per_lateral_rad_per_m=0.4,
     ),
 }
+
+
+# The smash as the whole-body controller performs it (the feasible library's source for the smash; the
+# authored one above stays the learned stack's reference): no authored smash stood in place at any pace
+# from 1.0 to 0.5 (17 of 24 fell even at 0.5, 8 m/s). Per frame, its motion needed up to 0.3-0.44 m g of
+# root force the feet could not supply while the pelvis carried the weight 0.12 m sideways over the
+# right foot (inverse dynamics of forehand_smash_04 at half pace). This one keeps the weight between the
+# feet (no sideways transfer), stands wider and more staggered (right foot 0.25 m back and 0.12 m out, left
+# 0.10 m forward and out), turns the pelvis 30 degrees instead of 45, swings the free arm less, and has a
+# shorter backswing and follow-through at 12 m/s: all 24 variations stand under the filter (a median
+# 9.8 m/s at contact, up to 10.7; the authored forehand drives 5.0-8.8).
+WHOLE_BODY_SMASH = replace(
+    TEMPLATES["forehand_smash"],
+    speed_mps=12.0,
+    backswing_m=(-0.50, -0.20, 0.0),
+    follow_m=(0.25, 0.45, -0.40),
+    pelvis_yaw_rad=_deg(-30, 12),
+    trunk_twist_rad=_deg(-22, 16),
+    trunk_lean_rad=_deg(-2, 10),
+    weight_back_m=(-0.04, 0.0, -0.04),
+    weight_forward_m=(0.05, 0.0, -0.05),
+    free_arm_back=_deg(20, -40, 10, 30),
+    right_foot_m=(-0.25, -0.12),
+    left_foot_m=(0.10, 0.10),
+)

@@ -64,9 +64,10 @@ class StrokeVariation:
         return f"{self.skill}_{self.index:02d}"
 
 
-def variations(skill: str) -> list[StrokeVariation]:
-    """The skill's family: every combination of its contact heights, sides, depths and the two tempos."""
-    t = TEMPLATES[skill]
+def variations(skill: str, template: StrokeTemplate | None = None) -> list[StrokeVariation]:
+    """The skill's family: every combination of its contact heights, sides, depths and the two tempos (of
+    `template` when given, else the skill's)."""
+    t = template or TEMPLATES[skill]
     grid = itertools.product(t.height_offsets_m, t.lateral_offsets_m, t.depth_offsets_m, TEMPOS)
     return [
         StrokeVariation(skill, i, h, y, x, tempo, SPEED_SCALE_PER_TEMPO[tempo])
@@ -96,11 +97,12 @@ def _swing_quats(
     return out
 
 
-def plan_stroke(pm: PlayerModel, v: StrokeVariation) -> MotionPlan:
-    """The per-frame targets of one stroke variation (right-handed; the clip frame of kinematics.py)."""
+def plan_stroke(pm: PlayerModel, v: StrokeVariation, template: StrokeTemplate | None = None) -> MotionPlan:
+    """The per-frame targets of one stroke variation (right-handed; the clip frame of kinematics.py), of
+    `template` when given (else the skill's)."""
     if pm.config.handedness != "right":
         raise ValueError("strokes are planned for a right-hander; mirror the clip for a left-hander")
-    tp: StrokeTemplate = TEMPLATES[v.skill]
+    tp: StrokeTemplate = template or TEMPLATES[v.skill]
     ready = ready_frame(pm)
     origin = ready.pelvis_pos * [1, 1, 0] + [tp.stance_forward_m, 0.0, 0.0]
     contact = origin + np.add(tp.contact_m, (v.depth_offset_m, v.lateral_offset_m, v.height_offset_m))
