@@ -37,7 +37,7 @@ from sim_backend.wbc.body import BodyController, Command, StepLog, SwingGoal
 from sim_backend.wbc.choice import StanceChooser
 from sim_backend.wbc.footsteps import FootStep, StepTiming
 from sim_backend.wbc.stance import authored_shift, paced_library, reach_steps, whole_body_library
-from sim_backend.wbc.track import ClipKinematics, ClipTrack, TrackSample, rotation_vector
+from sim_backend.wbc.track import ClipKinematics, ClipTrack, TrackSample, blend_sample, rotation_vector
 from sim_backend.world.body_world import FALL_PELVIS_Z_M, PlayerIndex
 from sim_backend.world.dimensions import BALL, PADDLE
 
@@ -127,18 +127,6 @@ class Segment:
             return math.inf
         end = self.t0_s + self.track.duration_s
         return end if end <= self.slow_from_s else self.slow_from_s + (end - self.slow_from_s) / self.slow
-
-
-def _lerp_sample(a: TrackSample, b: TrackSample, w: float) -> TrackSample:
-    """Posture, pelvis and CoM from `a` (frozen) toward `b` by the smooth weight of `w` in [0, 1]."""
-    w = w * w * (3.0 - 2.0 * w)
-    q = (1 - w) * a.qpos + w * b.qpos
-    q[3:7] /= np.linalg.norm(q[3:7])
-    b.qpos = q
-    b.qvel = w * b.qvel
-    b.qacc = w * b.qacc
-    b.com = (1 - w) * a.com + w * b.com
-    return b
 
 
 class WholeBodyPlayer:
@@ -285,6 +273,19 @@ class WholeBodyPlayer:
         if found is None:
             return False
         self._play(found.choice, target_xy, now_s, data)
+        if skill is not None and not math.isfinite(self.segment.aim_miss_m):
+            # No face of the commanded skill's stroke lands the ball: the stroke the chooser would pick
+            # for the feet instead, if its face does (else the commanded one after all).
+            other = self.chooser.choose(states, now_s, self.facing_yaw, feet, t_free, target_xy, None,
+                                        self.lateral_sign, self.body_xy(data))  # fmt: skip
+            if other is not None and other.choice.skill != skill:
+                self._play(other.choice, target_xy, now_s, data)
+                if math.isfinite(self.segment.aim_miss_m):
+                    self.events.append(
+                        f"t={now_s:.3f}: {other.choice.skill} instead of {skill} (no face of its lands)"
+                    )
+                else:
+                    self._play(found.choice, target_xy, now_s, data)
         return True
 
     def _play(self, choice: StrokeChoice, target_xy, now_s: float, data: mujoco.MjData,
@@ -379,7 +380,7 @@ class WholeBodyPlayer:
             if w >= 1.0:
                 self.blend = None
             else:
-                s = _lerp_sample(frm, s, max(w, 0.0))
+                s = blend_sample(frm, s, max(w, 0.0))
         self.last_sample = s
         swing: dict[int, SwingGoal] = {}
         planted = [True, True]

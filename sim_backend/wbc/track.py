@@ -168,3 +168,15 @@ class ClipKinematics(ReferenceKinematics):
             feet_pos[f] = d.geom_xpos[self.foot_geoms]
             feet_rot[f] = d.geom_xmat[self.foot_geoms].reshape(2, 3, 3)
         return com, pad_pos, pad_rot, feet_pos, feet_rot
+
+
+def blend_sample(a: TrackSample, b: TrackSample, w: float) -> TrackSample:
+    """Posture, pelvis and CoM from `a` (frozen) toward `b` by the smooth weight of `w` in [0, 1]."""
+    w = w * w * (3.0 - 2.0 * w)
+    q = (1 - w) * a.qpos + w * b.qpos
+    q[3:7] /= np.linalg.norm(q[3:7])
+    b.qpos = q
+    b.qvel = w * b.qvel
+    b.qacc = w * b.qacc
+    b.com = (1 - w) * a.com + w * b.com
+    return b

@@ -172,3 +172,52 @@ def test_a_fast_drive_aimed_short_keeps_its_face_near_the_clip_and_lands_on_the_
     (bounce,) = flight.bounces
     x, y = bounce.state.pos[:2]
     assert bounce.side == 1 and 0.0 < x < TABLE.length_m / 2 and abs(y) < TABLE.width_m / 2
+
+
+def test_a_commanded_stroke_whose_face_cannot_land_the_ball_gives_way_to_another_skill(
+    library, monkeypatch
+) -> None:
+    """Where no face of the commanded skill's stroke lands the ball (made so here: its face search
+    reports an infinite miss), the player plays the stroke the chooser picks for the feet instead, and
+    says so. Checked first: the chooser plays the commanded skill for this ball when asked to, and picks
+    another one left to itself."""
+    import sim_backend.wbc.player as wbc_player
+    from sim_backend.ballistics.flight import BallState
+    from sim_backend.ballistics.launcher import BallLauncher, LaunchSpec
+
+    world = build_body_world([PlayerConfig()], motors=[True])
+    m, p = world.model, world.players[0]
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
+    player = WholeBodyPlayer(m, p, library, BallPhysics(), 0, 0.0)
+    player.reset(0.0, d)
+    shot = BallLauncher(0, LaunchSpec(), BallPhysics()).sample(np.random.default_rng(0))
+    ball = BallState(0.0, shot.pos, shot.vel, shot.spin)
+    states = player.control.strikable(ball, player.side, False)
+    feet, t_free = player._planted_feet(0.0, d)
+    commanded = "backhand_push"
+
+    def chosen(skill):
+        return player.chooser.choose(states, 0.0, player.facing_yaw, feet, t_free, (0.8, 0.0), skill,
+                                     player.lateral_sign, player.body_xy(d))  # fmt: skip
+
+    own = chosen(None)
+    assert chosen(commanded).choice.skill == commanded and own.choice.skill != commanded
+
+    aiming = {}
+    real_face, real_play = wbc_player.face_for_stroke, player._play
+
+    def face(*args, **kwargs):
+        n, miss = real_face(*args, **kwargs)
+        return (n, math.inf) if aiming["skill"] == commanded else (n, miss)
+
+    def play(choice, *args, **kwargs):
+        aiming["skill"] = choice.skill
+        return real_play(choice, *args, **kwargs)
+
+    monkeypatch.setattr(wbc_player, "face_for_stroke", face)
+    player._play = play
+    assert player.plan(ball, False, (0.8, 0.0), commanded, 0.0, d)
+    seg = player.segment
+    assert seg.choice.skill == own.choice.skill and math.isfinite(seg.aim_miss_m)
+    assert any(f"instead of {commanded}" in e for e in player.events)
