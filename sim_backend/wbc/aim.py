@@ -93,9 +93,9 @@ def face_for_stroke(planner, at: BallState, swing: np.ndarray, target_xy, toward
 
     Candidates come from `planner.face_for_swing` aimed at the target from the clip's face `toward`, from
     it tilted 9 and 17 degrees up and down and from the planner's shots (`plans`) whose racket speed along
-    their normal is nearest the swing's; and aimed, from the clip's face, at points between where the
-    clip's face itself lands and the target (a drive's swing sends a ball deep: its face would have to turn
-    60-90 degrees to land it short, and that turn is what the body falls over). Faces landing outside the
+    their normal is nearest the swing's; and aimed, from the clip's face, at the points of the target's
+    line `DEEP_AIMS_M` beyond the net that are deeper than it (a drive's swing sends a ball deep: its face
+    would have to turn 60-90 degrees to land it short, and that turn is what the body falls over). Faces landing outside the
     safe court (`in_safe_court`) or turned more than `max_turn_rad` from the clip's are refused; of the
     rest the least miss beyond `tolerance_m` plus `turn_cost_m_per_rad` x the turn wins. None found: the
     clip's face and an infinite miss."""
