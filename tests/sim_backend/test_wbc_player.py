@@ -114,16 +114,22 @@ def test_drill_balls_are_played_with_no_external_wrench_forces_in_cones_and_torq
     assert first.hit and first.good and first.landing_xy[0] > 0
 
 
-def test_a_non_finite_state_is_held_without_a_solve(library) -> None:
+def _ready_player(library):
+    """A whole-body player standing in the ready keyframe of a one-body world: (player, its data)."""
     world = build_body_world([PlayerConfig()], motors=[True])
     m, p = world.model, world.players[0]
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
     player = WholeBodyPlayer(m, p, library, BallPhysics(), 0, 0.0)
     player.reset(0.0, d)
+    return player, d
+
+
+def test_a_non_finite_state_is_held_without_a_solve(library) -> None:
+    player, d = _ready_player(library)
     d.qvel[3] = np.nan
     log = player.act(0.0, d)
-    assert log.status.startswith("no solution") and np.all(d.ctrl[p.actuator_ids] == 0.0)
+    assert log.status.startswith("no solution") and np.all(d.ctrl[player.p.actuator_ids] == 0.0)
     assert any("no solution" in e for e in player.events)
 
 
@@ -185,12 +191,7 @@ def test_a_commanded_stroke_whose_face_cannot_land_the_ball_gives_way_to_another
     from sim_backend.ballistics.flight import BallState
     from sim_backend.ballistics.launcher import BallLauncher, LaunchSpec
 
-    world = build_body_world([PlayerConfig()], motors=[True])
-    m, p = world.model, world.players[0]
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
-    player = WholeBodyPlayer(m, p, library, BallPhysics(), 0, 0.0)
-    player.reset(0.0, d)
+    player, d = _ready_player(library)
     shot = BallLauncher(0, LaunchSpec(), BallPhysics()).sample(np.random.default_rng(0))
     ball = BallState(0.0, shot.pos, shot.vel, shot.spin)
     states = player.control.strikable(ball, player.side, False)
