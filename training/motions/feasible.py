@@ -1,7 +1,8 @@
 """The feasible stroke library: every clip replayed by the whole-body controller and recorded (a dynamic
 filter), and the inverse-dynamics gate it must pass.
 
-For each clip of presets/motions, fastest pace first, the body (motor actuators, the QP at
+For each clip of presets/motions (the smash's from its re-authored template, `WHOLE_BODY_SMASH`: no
+authored smash stands), fastest pace first, the body (motor actuators, the QP at
 `TORQUE_FRACTION` of its torque limits, no external force) plays it in place from its first frame, then
 holds its last frame for `SETTLE_S`. The first pace at which the body stands, every step is solved
 within those limits, the feet stay within `MAX_SLIDE_M` and the body is at rest at the end is kept, and
