@@ -185,6 +185,15 @@ class RacketPlanner:
             at_hit.t_s, at_hit, impact, (target[0], target[1]), (land.pos[0], land.pos[1]), clearance
         )
 
+    def struck_landing(
+        self, at_hit: BallState, normal: Vec, racket_vel: Vec
+    ) -> tuple[BallState | None, float]:
+        """Where the ball `at_hit`, struck by a racket with `normal` moving at `racket_vel`, first comes down
+        to table height (None: never) and its clearance over the net on the way (`landing`)."""
+        imp = hit(at_hit.vel, at_hit.spin, normal, racket_vel, self.physics.paddle_restitution,
+                  self.physics.paddle_friction)  # fmt: skip
+        return landing(BallState(at_hit.t_s, at_hit.pos, imp.vel_out, imp.spin_out), aero=self.aero)
+
     def face_for_swing(
         self,
         at_hit: BallState,
@@ -207,11 +216,7 @@ class RacketPlanner:
             return (math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el))
 
         def miss(az: float, el: float) -> tuple[float, float] | None:
-            imp = hit(at_hit.vel, at_hit.spin, normal(az, el), racket_vel, self.physics.paddle_restitution,
-                      self.physics.paddle_friction)  # fmt: skip
-            land, clearance = landing(
-                BallState(at_hit.t_s, at_hit.pos, imp.vel_out, imp.spin_out), aero=self.aero
-            )
+            land, clearance = self.struck_landing(at_hit, normal(az, el), racket_vel)
             if land is None or (over_net and clearance <= self.config.min_net_clearance_m):
                 return None
             return (land.pos[0] - target_xy[0], land.pos[1] - target_xy[1])

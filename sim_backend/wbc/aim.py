@@ -8,8 +8,7 @@ import math
 
 import numpy as np
 
-from sim_backend.ballistics.flight import BallState, landing
-from sim_backend.ballistics.racket import hit
+from sim_backend.ballistics.flight import BallState
 from sim_backend.wbc.qp import skew
 from sim_backend.wbc.track import rotation_vector
 from sim_backend.world.dimensions import TABLE
@@ -26,7 +25,8 @@ __all__ = [
 
 # Aimed faces must land this far inside the far half's lines (and this + 0.2 m beyond the net).
 SAFE_MARGIN_M = 0.15
-# Depths (m beyond the net) the face search also aims at, on the target's line, when deeper than it.
+# Depths (m beyond the net) the face search also aims at, on the target's line, when deeper than it (all
+# inside the safe court).
 DEEP_AIMS_M = (0.8, 0.95, 1.1)
 
 
@@ -70,9 +70,7 @@ def planner_faces(planner, at: BallState, target_xy) -> list[tuple[np.ndarray, n
 def landing_xy(planner, at: BallState, swing, n) -> tuple[float, float] | None:
     """Where the ball `at`, struck by a racket with normal `n` moving at `swing`, first comes down (None
     when it does not clear the net by the planner's margin or never lands)."""
-    imp = hit(at.vel, at.spin, tuple(n), tuple(swing), planner.physics.paddle_restitution,
-              planner.physics.paddle_friction)  # fmt: skip
-    land, clearance = landing(BallState(at.t_s, at.pos, imp.vel_out, imp.spin_out), aero=planner.aero)
+    land, clearance = planner.struck_landing(at, tuple(n), tuple(swing))
     if land is None or clearance <= planner.config.min_net_clearance_m:
         return None
     return (float(land.pos[0]), float(land.pos[1]))
@@ -129,9 +127,8 @@ def face_for_stroke(planner, at: BallState, swing: np.ndarray, target_xy, toward
         return best
     # Deeper aims on the target's line: a drive's swing sends the ball deep, and the face that would land
     # it short is turned 60-90 degrees from the clip's (what the body falls over).
-    deep = TABLE.length_m / 2 - SAFE_MARGIN_M - 0.05
     for x in DEEP_AIMS_M:
-        if x > far * target[0] and x <= deep:
+        if x > far * target[0]:
             consider(toward, (far * x, target[1]))
     near = sorted(plans, key=lambda p: abs(float(np.dot(p[1], p[0])) - float(np.dot(swing, p[0]))))
     side = np.cross(toward, [0.0, 0.0, 1.0])
