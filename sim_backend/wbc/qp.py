@@ -22,6 +22,7 @@ import daqp
 import mujoco
 import numpy as np
 
+from sim_backend.wbc.self_contact import SelfContactConfig, gap, limb_pairs
 from sim_backend.world.body_world import PlayerIndex
 from sim_backend.world.dimensions import GRAVITY_MPS2
 from sim_backend.world.humanoid import FOOT_GEOMS, joint_gains, joint_ranges_rad
@@ -48,6 +49,8 @@ class QPConfig:
     limit_margin_rad: float = 0.01
     soft_feet_weight: float = 1e4  # fallback before dropping the torque limits (0: none)
     capture_margin_m: float = 0.01
+    # The limbs kept off the trunk and each other (sim_backend.wbc.self_contact; None: not modelled).
+    self_contact: SelfContactConfig | None = SelfContactConfig()
     qacc_reg: float = 1e-4
     force_reg: float = 1e-7
 
@@ -149,6 +152,7 @@ class InverseDynamicsQP:
         self.e_block = np.kron(np.eye(8), self.edges)
         self.force_sum = np.tile(self.edges, (1, 8))
         self.corner_pos = np.zeros((8, 3))
+        self.limb_pairs = limb_pairs(model, player.body_ids, player.prefix) if config.self_contact else []
         assert FOOT_GEOMS == ("right_foot", "left_foot")
 
     # -- kinematic quantities --------------------------------------------------------------------------
@@ -228,6 +232,9 @@ class InverseDynamicsQP:
             blocks["force"] = (np.array(force_rows), np.full(k, cfg.min_foot_force_n), np.full(k, BIG))
         if capture and all(planted):
             blocks["capture"] = self._capture_rows(d, corner_pos)
+        apart = self._self_contact_rows(d)
+        if apart is not None:
+            blocks["self contact"] = apart
         # Simple bounds: qacc free, beta >= 0 (= 0 under a swing foot).
         lo_x = np.concatenate([np.full(nv, -BIG), np.zeros(nb)])
         hi_x = np.concatenate(
@@ -247,12 +254,13 @@ class InverseDynamicsQP:
         hess[np.arange(nv), np.arange(nv)] += cfg.qacc_reg
         hess[np.arange(nv, self.n), np.arange(nv, self.n)] += cfg.force_reg
         x, status = self._qp(hess, grad, a_eq, b_eq, list(blocks.values()), lo_j, hi_j)
-        if x is None and "capture" in blocks:
-            # The capture point first: the torque limits are the body's, the capture point a margin.
-            x, _ = self._qp(
-                hess, grad, a_eq, b_eq, [v for k, v in blocks.items() if k != "capture"], lo_j, hi_j
-            )
-            status = "capture point dropped" if x is not None else status
+        for margin, what in (("capture", "capture point"), ("self contact", "self-contact gap")):
+            # The margins first, the capture point before the limbs' gap: the torque limits are the
+            # body's, these are margins.
+            if x is None and margin in blocks:
+                del blocks[margin]
+                x, _ = self._qp(hess, grad, a_eq, b_eq, list(blocks.values()), lo_j, hi_j)
+                status = f"{what} dropped" if x is not None else status
         if x is None and cfg.soft_feet_weight > 0 and len(a_eq) > 6:
             # The planted feet's no-acceleration rows as a heavy cost instead, within the torque limits:
             # a foot may then roll or slip a little where holding it still needs more torque than the
@@ -261,8 +269,7 @@ class InverseDynamicsQP:
             w = cfg.soft_feet_weight
             soft_h = hess + w * a_eq[6:].T @ a_eq[6:]
             soft_g = grad - w * a_eq[6:].T @ b_eq[6:]
-            kept = [v for k, v in blocks.items() if k != "capture"]
-            x, _ = self._qp(soft_h, soft_g, root_eq, root_b, kept, lo_j, hi_j)
+            x, _ = self._qp(soft_h, soft_g, root_eq, root_b, list(blocks.values()), lo_j, hi_j)
             status = "feet soft" if x is not None else status
         if x is None:
             # Without the torque limits (the torques are then clipped) and the capture point; then
@@ -302,6 +309,27 @@ class InverseDynamicsQP:
         row = np.zeros((len(normals), self.n))
         row[:, self.nv :] = k * normals @ force_xy
         return row, np.full(len(normals), -BIG), offsets - normals @ cp0
+
+    def _self_contact_rows(self, d: mujoco.MjData):
+        """gap'' = n.(a_b - a_a) >= -kp (gap - margin) - kd gap' for each limb pair nearer than the
+        activation distance (None: none is)."""
+        cfg = self.cfg.self_contact
+        rows, lower = [], []
+        for pair in self.limb_pairs:
+            g, normal, pa, pb = gap(self.model, d, pair)
+            if g > cfg.activation_m:
+                continue
+            ja, jda = self.jacobians(d, pa, int(self.model.geom_bodyid[pair.a]), dot=True)
+            jb, jdb = self.jacobians(d, pb, int(self.model.geom_bodyid[pair.b]), dot=True)
+            j = normal @ (jb[0:3] - ja[0:3])
+            rate = float(j @ d.qvel[self.dofs])
+            row = np.zeros(self.n)
+            row[: self.nv] = j
+            rows.append(row)
+            lower.append(-cfg.kp * (g - cfg.margin_m) - cfg.kd * rate - float(normal @ (jdb[0:3] - jda[0:3])))
+        if not rows:
+            return None
+        return np.array(rows), np.array(lower), np.full(len(rows), BIG)
 
     def _qp(self, hess, grad, a_eq, b_eq, blocks, lo_x, hi_x):
         a = np.vstack([a_eq, *(blk[0] for blk in blocks)])

@@ -1,0 +1,125 @@
+"""The body against itself: which of a player's limbs can touch its trunk or each other, how far apart
+they are, and the rows that keep them apart in the whole-body QP.
+
+Measured (docs/wbc.md): the body's own collisions are the QP's largest unmodelled force. On 100 drill
+balls, 26 of the 28 balls that were not returned had a limb touching the body in the 0.3 s before the
+paddle contact (the forearm on the waist or torso in forehand drives, an upper arm on the head), against
+24 of the 72 returned; at those steps the paddle's acceleration was 200-340 rad/s^2 from what the QP had
+solved for (its torques and foot forces were MuJoCo's), and the face reached the ball 6-13 deg off.
+Switching the collisions off instead doubled the falls.
+
+So the QP sees them: for every pair of the player's sphere and capsule geoms that MuJoCo lets collide
+and that has an arm or hand in it, the gap between the two shapes (their axes' closest points, less
+the radii) obeys  gap'' >= -kp (gap - margin) - kd gap'  once it is under `activation_m`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+LIMB_GEOMS = ("upper_arm", "lower_arm", "hand")  # name endings, after the player's prefix and side
+
+
+@dataclass(frozen=True)
+class SelfContactConfig:
+    activation_m: float = 0.06  # rows only for pairs closer than this
+    margin_m: float = 0.005  # the gap they keep
+    kp: float = 900.0
+    kd: float = 60.0
+
+
+@dataclass(frozen=True)
+class GeomPair:
+    a: int  # geom ids
+    b: int
+
+
+def segment(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """A sphere or capsule as its axis (two end points, equal for a sphere) and radius."""
+    centre = data.geom_xpos[geom]
+    radius = float(model.geom_size[geom, 0])
+    if int(model.geom_type[geom]) == int(mujoco.mjtGeom.mjGEOM_SPHERE):
+        return centre, centre, radius
+    half = float(model.geom_size[geom, 1]) * data.geom_xmat[geom].reshape(3, 3)[:, 2]
+    return centre - half, centre + half, radius
+
+
+def closest_points(
+    p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The closest points of segments p0-p1 and q0-q1 (either may be a point)."""
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e, f = float(d1 @ d1), float(d2 @ d2), float(d2 @ r)
+    eps = 1e-12
+    if a <= eps and e <= eps:
+        return p0.copy(), q0.copy()
+    if a <= eps:
+        s, t = 0.0, float(np.clip(f / e, 0.0, 1.0))
+    else:
+        c = float(d1 @ r)
+        if e <= eps:
+            s, t = float(np.clip(-c / a, 0.0, 1.0)), 0.0
+        else:
+            b = float(d1 @ d2)
+            denom = a * e - b * b
+            s = float(np.clip((b * f - c * e) / denom, 0.0, 1.0)) if denom > eps else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                s, t = float(np.clip(-c / a, 0.0, 1.0)), 0.0
+            elif t > 1.0:
+                s, t = float(np.clip((b - c) / a, 0.0, 1.0)), 1.0
+    return p0 + s * d1, q0 + t * d2
+
+
+def limb_pairs(model: mujoco.MjModel, body_ids, prefix: str) -> list[GeomPair]:
+    """The pairs of the player's sphere and capsule geoms with a limb (arm, hand) in them that MuJoCo's
+    collision filter lets touch: contype/conaffinity, not on one body, not body and parent, not excluded."""
+    bodies = {int(b) for b in body_ids}
+    shapes = (int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_CAPSULE))
+    geoms = [
+        g
+        for g in range(model.ngeom)
+        if int(model.geom_bodyid[g]) in bodies and int(model.geom_type[g]) in shapes
+    ]
+    excluded = {int(s) for s in model.exclude_signature}
+
+    def name(g: int) -> str:
+        return (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or "").removeprefix(prefix)
+
+    def limb(g: int) -> bool:
+        return name(g).removeprefix("right_").removeprefix("left_") in LIMB_GEOMS
+
+    pairs = []
+    for i, a in enumerate(geoms):
+        for b in geoms[i + 1 :]:
+            ba, bb = int(model.geom_bodyid[a]), int(model.geom_bodyid[b])
+            if not (limb(a) or limb(b)) or ba == bb:
+                continue
+            if int(model.body_parentid[ba]) == bb or int(model.body_parentid[bb]) == ba:
+                continue
+            if not (
+                model.geom_contype[a] & model.geom_conaffinity[b]
+                or model.geom_contype[b] & model.geom_conaffinity[a]
+            ):
+                continue
+            if (min(ba, bb) << 16) + max(ba, bb) in excluded:
+                continue
+            pairs.append(GeomPair(a, b))
+    return pairs
+
+
+def gap(
+    model: mujoco.MjModel, data: mujoco.MjData, pair: GeomPair
+) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """The gap between the pair's surfaces (negative: overlapping), the unit normal from a to b, and the
+    closest points on their axes."""
+    a0, a1, ra = segment(model, data, pair.a)
+    b0, b1, rb = segment(model, data, pair.b)
+    pa, pb = closest_points(a0, a1, b0, b1)
+    diff = pb - pa
+    dist = float(np.linalg.norm(diff))
+    normal = diff / dist if dist > 1e-9 else np.array([0.0, 0.0, 1.0])
+    return dist - ra - rb, normal, pa, pb

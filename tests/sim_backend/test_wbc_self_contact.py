@@ -1,0 +1,108 @@
+"""The whole-body QP keeps the limbs off the body: its gaps are MuJoCo's, and a paddle goal that pulls
+the arm into the waist leaves no self-contact for MuJoCo to resolve (without the rows it does)."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from sim_backend.skill.motion_clip import load_clip
+from sim_backend.wbc import tasks as T
+from sim_backend.wbc.body import BodyController, Command
+from sim_backend.wbc.qp import QPConfig
+from sim_backend.wbc.self_contact import closest_points, gap, limb_pairs
+from sim_backend.wbc.track import ClipTrack
+from sim_backend.world.body_world import READY_KEY, build_body_world
+from sim_backend.world.humanoid import PlayerConfig
+
+MOTIONS = Path(__file__).resolve().parents[2] / "presets" / "motions"
+
+
+def _names(m: mujoco.MjModel, prefix: str, pairs) -> set[tuple[str, str]]:
+    def n(g: int) -> str:
+        return mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g).removeprefix(prefix)
+
+    return {(n(p.a), n(p.b)) for p in pairs}
+
+
+def test_closest_points_of_segments_by_hand() -> None:
+    # Crossing at right angles 1 m apart; parallel and offset; a point and a segment past its end.
+    a, b = closest_points(
+        np.array([-1.0, 0, 0]), np.array([1.0, 0, 0]), np.array([0.3, -1, 1]), np.array([0.3, 1, 1])
+    )
+    assert np.allclose(a, [0.3, 0, 0]) and np.allclose(b, [0.3, 0, 1])
+    a, b = closest_points(
+        np.array([0.0, 0, 0]), np.array([1.0, 0, 0]), np.array([2.0, 0.5, 0]), np.array([3.0, 0.5, 0])
+    )
+    assert np.allclose(a, [1, 0, 0]) and np.allclose(b, [2, 0.5, 0])
+    p = np.array([5.0, 1.0, 0.0])
+    a, b = closest_points(p, p, np.array([0.0, 0, 0]), np.array([2.0, 0, 0]))
+    assert np.allclose(a, p) and np.allclose(b, [2, 0, 0])
+
+
+def test_limb_pairs_follow_mujocos_collision_filter() -> None:
+    world = build_body_world([PlayerConfig()], motors=[True])
+    m, p = world.model, world.players[0]
+    names = _names(m, p.prefix, limb_pairs(m, p.body_ids, p.prefix))
+    assert ("upper_waist", "right_lower_arm") in names and ("head", "right_upper_arm") in names
+    # Body and parent never collide in MuJoCo (the shoulder on the torso, the forearm on the upper arm).
+    assert ("torso", "right_upper_arm") not in names and ("right_upper_arm", "right_lower_arm") not in names
+    assert not any("foot" in a or "foot" in b or "blade" in a or "blade" in b for a, b in names)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_gaps_are_mujocos_geom_distances(seed: int) -> None:
+    world = build_body_world([PlayerConfig()], motors=[True])
+    m, p = world.model, world.players[0]
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
+    rng = np.random.default_rng(seed)
+    lo, hi = m.jnt_range[m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE].T
+    d.qpos[p.joint_qpos] = rng.uniform(lo, hi)  # any pose, overlaps included
+    mujoco.mj_forward(m, d)
+    fromto = np.zeros(6)
+    for pair in limb_pairs(m, p.body_ids, p.prefix):
+        g, normal, _, _ = gap(m, d, pair)
+        want = mujoco.mj_geomDistance(m, d, pair.a, pair.b, 10.0, fromto)
+        assert g == pytest.approx(want, abs=1e-6)
+        assert np.linalg.norm(normal) == pytest.approx(1.0)
+
+
+def _pull_the_paddle_into_the_waist(self_contact: bool) -> tuple[int, float]:
+    """0.5 s with the paddle's goal at the waist's centre (weight 100): steps with a MuJoCo contact
+    between the paddle arm and the trunk, and the smallest gap between them (MuJoCo's distance)."""
+    world = build_body_world([PlayerConfig()], motors=[True])
+    m, p = world.model, world.players[0]
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
+    cfg = QPConfig() if self_contact else replace(QPConfig(), self_contact=None)
+    body = BodyController(m, p, qp=cfg)
+    s = ClipTrack(load_clip(MOTIONS / "ready.npz"), PlayerConfig()).sample(0.0)
+    mujoco.mj_forward(m, d)
+    trunk = {m.geom(f"{p.prefix}{n}").id for n in ("pelvis", "upper_waist", "torso", "head")}
+    arm = {m.geom(f"{p.prefix}{n}").id for n in ("right_upper_arm", "right_lower_arm", "right_hand")}
+    goal = T.PaddleGoal(d.geom_xpos[m.geom(f"{p.prefix}upper_waist").id].copy(), s.paddle_rot,
+                        np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))  # fmt: skip
+    touching, smallest, fromto = 0, np.inf, np.zeros(6)
+    for _ in range(int(0.5 / m.opt.timestep)):
+        log = body.step(float(d.time), d, Command(s, paddle=goal, paddle_weight=100.0))
+        assert not log.status.startswith("no solution")
+        pairs = {(c.geom1, c.geom2) for c in d.contact[: d.ncon]}
+        touching += any((a in trunk and b in arm) or (b in trunk and a in arm) for a, b in pairs)
+        smallest = min(
+            smallest, *(mujoco.mj_geomDistance(m, d, a, b, 1.0, fromto) for a in trunk for b in arm)
+        )
+        mujoco.mj_step(m, d)
+    assert d.qpos[p.root_qpos.start + 2] > 0.85  # still standing
+    return touching, smallest
+
+
+def test_the_qp_keeps_the_arm_off_the_waist_where_the_paddle_goal_pulls_it_in() -> None:
+    touching, smallest = _pull_the_paddle_into_the_waist(self_contact=False)
+    assert touching > 10 and smallest < 0.0  # the goal does drive the forearm into the body
+    touching, smallest = _pull_the_paddle_into_the_waist(self_contact=True)
+    assert touching == 0 and smallest > 0.0
