@@ -14,7 +14,7 @@ import numpy as np
 from sim_backend.ballistics.flight import BallState
 from sim_backend.skill.ball_control import BallControl, StrokeChoice, choose_skill
 from sim_backend.skill.catalog import check_skill
-from sim_backend.skill.reference import Placement, Stroke, rot_z
+from sim_backend.skill.reference import Placement, rot_z
 from sim_backend.wbc.footsteps import StepTiming
 from sim_backend.wbc.stance import reach_steps
 
@@ -46,11 +46,12 @@ class StanceChooser:
         self.before = steps_before_contact_s
         self.costs = costs
 
-    def _best(self, states: Sequence[BallState], now_s: float, facing_yaw: float, feet_now: np.ndarray,
-              t_free_s: float, skill: str | None, lateral_sign: float, body_xy) -> StanceChoice | None:  # fmt: skip
+    def _ranked(self, states: Sequence[BallState], now_s: float, facing_yaw: float, feet_now: np.ndarray,
+                t_free_s: float, skill: str | None, lateral_sign: float, body_xy) -> list[StanceChoice]:  # fmt: skip
+        """Each stroke variation at its best ball instant, cheapest first."""
         k, limits = self.costs, self.control.config
         rot = rot_z(facing_yaw)
-        best: StanceChoice | None = None
+        best: dict[int, StanceChoice] = {}
         body = np.array([body_xy[0], body_xy[1], 0.0])
         for s in states[:: k.state_stride]:
             b = np.asarray(s.pos, float)
@@ -67,10 +68,35 @@ class StanceChooser:
                 travel = float(np.sum(np.linalg.norm((end - feet_now)[:, 0:2], axis=1)))
                 cost = (k.residual * residual + k.travel * travel + k.height * abs(b[2] - c[2])
                         + k.late * max(-lead, 0.0))  # fmt: skip
-                if best is None or cost < best.cost:
+                if id(stroke) not in best or cost < best[id(stroke)].cost:
                     choice = StrokeChoice(sk, stroke, s.t_s, s, facing_yaw, shift, None)
-                    best = StanceChoice(choice, residual, cost)
-        return best
+                    best[id(stroke)] = StanceChoice(choice, residual, cost)
+        return sorted(best.values(), key=lambda c: c.cost)
+
+    def _best(self, *args) -> StanceChoice | None:
+        ranked = self._ranked(*args)
+        return ranked[0] if ranked else None
+
+    def _aimed(self, found: StanceChoice, facing_yaw: float, target_xy) -> StanceChoice:
+        """`found` with `BallControl`'s aim: a small yaw of the whole stroke toward `target_xy`."""
+        ch = found.choice
+        yaw, landing = self.control._aim(ch.stroke, ch.ball, facing_yaw, target_xy)
+        shift = Placement.at_contact(ch.stroke, ch.t_contact_s, np.asarray(ch.ball.pos), yaw).shift
+        aimed = StrokeChoice(ch.skill, ch.stroke, ch.t_contact_s, ch.ball, yaw, shift, landing)
+        return StanceChoice(aimed, found.residual_m, found.cost)
+
+    def alternatives(self, states: Sequence[BallState], now_s: float, facing_yaw: float, feet_now: np.ndarray,
+                     t_free_s: float, target_xy, skill: str | None, lateral_sign: float, body_xy,
+                     n: int = 2) -> list[StanceChoice]:  # fmt: skip
+        """After `choose`'s pick, in cost order (aimed): the next `n` variations of the commanded skill
+        (within `max_residual_m`), then the first `n` of whichever skill suits the ball."""
+        args = (states, now_s, facing_yaw, feet_now, t_free_s)
+        mine = self._ranked(*args, skill, lateral_sign, body_xy)
+        mine = [c for c in mine[1:] if c.residual_m <= self.costs.max_residual_m][:n]
+        other = self._ranked(*args, None, lateral_sign, body_xy)[: 2 * n] if skill is not None else []
+        seen = {id(c.choice.stroke) for c in mine}
+        other = [c for c in other if id(c.choice.stroke) not in seen][:n]
+        return [self._aimed(c, facing_yaw, target_xy) for c in mine + other]
 
     def choose(self, states: Sequence[BallState], now_s: float, facing_yaw: float, feet_now: np.ndarray,
                t_free_s: float, target_xy, skill: str | None, lateral_sign: float, body_xy) -> StanceChoice | None:  # fmt: skip
@@ -86,9 +112,4 @@ class StanceChooser:
                 best = other
         if best is None:
             return None
-        ch = best.choice
-        stroke: Stroke = ch.stroke
-        yaw, landing = self.control._aim(stroke, ch.ball, facing_yaw, target_xy)
-        shift = Placement.at_contact(stroke, ch.t_contact_s, np.asarray(ch.ball.pos), yaw).shift
-        aimed = StrokeChoice(ch.skill, stroke, ch.t_contact_s, ch.ball, yaw, shift, landing)
-        return StanceChoice(aimed, best.residual_m, best.cost)
+        return self._aimed(best, facing_yaw, target_xy)

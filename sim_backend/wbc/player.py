@@ -273,19 +273,20 @@ class WholeBodyPlayer:
         if found is None:
             return False
         self._play(found.choice, target_xy, now_s, data)
-        if skill is not None and not math.isfinite(self.segment.aim_miss_m):
-            # No face of the commanded skill's stroke lands the ball: the stroke the chooser would pick
-            # for the feet instead, if its face does (else the commanded one after all).
-            other = self.chooser.choose(states, now_s, self.facing_yaw, feet, t_free, target_xy, None,
-                                        self.lateral_sign, self.body_xy(data))  # fmt: skip
-            if other is not None and other.choice.skill != skill:
-                self._play(other.choice, target_xy, now_s, data)
+        if not math.isfinite(self.segment.aim_miss_m):
+            # No face of this stroke lands the ball: the next strokes in the chooser's order (the
+            # commanded skill's other variations, then the ball's own skill), the first whose face does.
+            for alt in self.chooser.alternatives(states, now_s, self.facing_yaw, feet, t_free, target_xy, skill,
+                                                 self.lateral_sign, self.body_xy(data)):  # fmt: skip
+                if alt.choice.stroke is found.choice.stroke:
+                    continue
+                self._play(alt.choice, target_xy, now_s, data)
                 if math.isfinite(self.segment.aim_miss_m):
-                    self.events.append(
-                        f"t={now_s:.3f}: {other.choice.skill} instead of {skill} (no face of its lands)"
-                    )
-                else:
-                    self._play(found.choice, target_xy, now_s, data)
+                    self.events.append(f"t={now_s:.3f}: another {alt.choice.skill} stroke instead of the "
+                                       f"{found.choice.skill} chosen first (no face of its lands)")  # fmt: skip
+                    break
+            else:
+                self._play(found.choice, target_xy, now_s, data)
         return True
 
     def _play(self, choice: StrokeChoice, target_xy, now_s: float, data: mujoco.MjData,

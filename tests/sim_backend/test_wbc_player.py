@@ -221,4 +221,4 @@ def test_a_commanded_stroke_whose_face_cannot_land_the_ball_gives_way_to_another
     assert player.plan(ball, False, (0.8, 0.0), commanded, 0.0, d)
     seg = player.segment
     assert seg.choice.skill == own.choice.skill and math.isfinite(seg.aim_miss_m)
-    assert any(f"instead of {commanded}" in e for e in player.events)
+    assert any(f"instead of the {commanded}" in e for e in player.events)
