@@ -36,7 +36,7 @@ from sim_backend.wbc.balance import BalancePlan
 from sim_backend.wbc.body import BodyController, Command, StepLog, SwingGoal
 from sim_backend.wbc.choice import StanceChooser
 from sim_backend.wbc.footsteps import FootStep, StepTiming
-from sim_backend.wbc.stance import authored_shift, paced_library, reach_steps, whole_body_library
+from sim_backend.wbc.stance import authored_shift, com_drop, paced_library, reach_steps, whole_body_library
 from sim_backend.wbc.track import ClipKinematics, ClipTrack, TrackSample, blend_sample, rotation_vector
 from sim_backend.world.body_world import FALL_PELVIS_Z_M, PlayerIndex
 from sim_backend.world.dimensions import BALL, PADDLE
@@ -75,6 +75,11 @@ class WbcPlayerConfig:
     # 80-87 deg, the standing strokes' 20-35 deg). Faces are also aimed deeper than a short target
     # (`face_for_stroke`); none turns more than `face_turn_limit_deg`.
     swing_paces: tuple[float, ...] = (1.0, 0.85, 0.7, 0.55, 0.4)
+    # Where no pace lands the ball (a fast topspin ball met rising, measured: no face within 50 deg of
+    # an upward swing at any pace keeps it on the table): a block, the paddle path in the contact window
+    # shrunk to this much of the clip's about its contact point (the ball's own speed returns it).
+    block_scale: float = 0.3
+    block_follow: float = 0.5  # a block's follow-through this much slower again
     max_face_turn_deg: float = 40.0
     face_tolerance_m: float = 0.15  # an aimed face landing this close to the target counts as on target
     face_turn_cost_m_per_rad: float = 1.0  # landing miss traded for the face's turn from the clip's
@@ -96,6 +101,8 @@ class Segment:
     paddle_shift: np.ndarray = field(default_factory=lambda: np.zeros(3))  # window goal minus clip paddle
     face_turn: np.ndarray = field(default_factory=lambda: np.eye(3))
     aim_miss_m: float = 0.0  # the aimed face's predicted landing miss
+    swing_scale: float = 1.0  # the window's paddle path about the contact point (< 1: a block)
+    at_contact: TrackSample | None = None  # the clip at the contact
     n_steps: int = 0
     clip_feet: np.ndarray | None = None  # the clip's soles at its first frame, placed
     slow_from_s: float = math.inf
@@ -193,15 +200,6 @@ class WholeBodyPlayer:
             self.ready, t_s, self.facing_yaw, shift, np.zeros(3), hold=True, clip_feet=self.home + shift
         )
 
-    def _com_drop(self, feet: np.ndarray, clip_feet: np.ndarray) -> np.ndarray:
-        """(0, 0, -dz): the centre of mass lowered where the feet stand further apart front to back than
-        the clip has them, so that the rear leg is not stretched straight (a straight leg's foot chatters
-        and slides: measured, forward steps over 0.15 m fell at the clip's height)."""
-        ahead = np.array([math.cos(self.facing_yaw), math.sin(self.facing_yaw)])
-        stagger = abs(float((feet[0, 0:2] - feet[1, 0:2]) @ ahead))
-        clip = abs(float((clip_feet[0, 0:2] - clip_feet[1, 0:2]) @ ahead))
-        return np.array([0.0, 0.0, -self.cfg.com_drop_per_m * max(0.0, stagger - clip - 0.05)])
-
     def _planted_feet(self, t_s: float, data: mujoco.MjData) -> tuple[np.ndarray, float]:
         """Where the feet will stand once the step in the air (if any) lands, and when."""
         feet = self.feet_now(data)
@@ -286,11 +284,11 @@ class WholeBodyPlayer:
                                        f"{found.choice.skill} chosen first (no face of its lands)")  # fmt: skip
                     break
             else:
-                self._play(found.choice, target_xy, now_s, data)
+                self._play(found.choice, target_xy, now_s, data, block=True)
         return True
 
     def _play(self, choice: StrokeChoice, target_xy, now_s: float, data: mujoco.MjData,
-              normal: np.ndarray | None = None) -> None:  # fmt: skip
+              normal: np.ndarray | None = None, block: bool = False) -> None:  # fmt: skip
         """Schedule `choice`: steps toward its stance, the clip placed, the contact window aimed (with the
         face `normal`, toward the ball, when given: a serve's)."""
         stroke = choice.stroke
@@ -310,12 +308,15 @@ class WholeBodyPlayer:
         offset[2] = 0.0
         best: tuple[float, Segment] | None = None
         starts = None if normal is not None else self._face_starts(choice.ball_at_contact(), target_xy)
-        for pace in (1.0,) if normal is not None else self.cfg.swing_paces:
+        tries = [(p, 1.0) for p in ((1.0,) if normal is not None else self.cfg.swing_paces)]
+        for pace, scale in tries + ([(1.0, self.cfg.block_scale)] if block else []):
+            if scale < 1.0 and math.isfinite(best[1].aim_miss_m):
+                break  # a block only where no swing lands the ball
             tr = self.track(stroke, pace)
             seg = Segment(tr, choice.t_contact_s - stroke.contact_s / pace, choice.yaw, shift, offset, choice=choice,
                           t_contact_s=choice.t_contact_s, n_steps=len(self.steps), clip_feet=first.feet_pos,
                           slow_from_s=choice.t_contact_s + self.cfg.weights.contact_after_s,
-                          slow=self.cfg.follow_through_pace)  # fmt: skip
+                          slow=self.cfg.follow_through_pace * (1.0 if scale == 1.0 else self.cfg.block_follow), swing_scale=scale)  # fmt: skip
             self._aim(seg, choice, target_xy, normal, starts)
             turn = float(np.linalg.norm(rotation_vector(seg.face_turn)))
             over = seg.aim_miss_m if seg.aim_miss_m > self.cfg.face_tolerance_m else 0.0
@@ -338,9 +339,9 @@ class WholeBodyPlayer:
         if target_xy is None:
             target_xy = far_half_centre(self.side)
         at = choice.ball_at_contact()
-        c = seg.track.sample(seg.t_contact_s - seg.t0_s, seg.yaw, seg.shift)
+        c = seg.at_contact = seg.track.sample(seg.t_contact_s - seg.t0_s, seg.yaw, seg.shift)
         n_clip = c.paddle_rot[:, 2]  # the forehand face's normal
-        swing = c.paddle_vel
+        swing = c.paddle_vel * seg.swing_scale
         toward = n_clip if np.dot(np.asarray(at.vel) - swing, n_clip) < 0 else -n_clip
         if normal is not None:
             n, miss = normal, 0.0
@@ -374,7 +375,9 @@ class WholeBodyPlayer:
             seg = self.segment
         s = seg.sample(t_s)
         if seg.clip_feet is not None:
-            s.com = s.com + self._com_drop(self._planted_feet(t_s, data)[0], seg.clip_feet)
+            s.com = s.com + com_drop(
+                self._planted_feet(t_s, data)[0], seg.clip_feet, self.facing_yaw, self.cfg.com_drop_per_m
+            )
         if self.blend is not None:
             frm, t_b, dur = self.blend
             w = (t_s - t_b) / dur
@@ -446,8 +449,11 @@ class WholeBodyPlayer:
         u = u * u * (3.0 - 2.0 * u)
         stance = np.array([seg.com_offset[0], seg.com_offset[1], 0.0])
         r = partial_turn(seg.face_turn, u)
-        return T.PaddleGoal(s.paddle_pos + (1 - u) * stance + u * seg.paddle_shift, r @ s.paddle_rot, s.paddle_vel,
-                            r @ s.paddle_angvel, s.paddle_acc, r @ s.paddle_angacc)  # fmt: skip
+        k, c = 1.0 + u * (seg.swing_scale - 1.0), seg.at_contact  # a block: the path shrunk about the contact
+        pos = c.paddle_pos + k * (s.paddle_pos - c.paddle_pos) if k != 1.0 else s.paddle_pos
+        rot = partial_turn(s.paddle_rot @ c.paddle_rot.T, k) @ c.paddle_rot if k != 1.0 else s.paddle_rot
+        return T.PaddleGoal(pos + (1 - u) * stance + u * seg.paddle_shift, r @ rot, k * s.paddle_vel,
+                            k * r @ s.paddle_angvel, k * s.paddle_acc, k * r @ s.paddle_angacc)  # fmt: skip
 
     def _recover(self, t_s: float, data: mujoco.MjData) -> None:
         """After a stroke: step back toward the home stance and blend into the ready pose."""

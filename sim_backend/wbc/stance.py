@@ -118,3 +118,13 @@ def reach_steps(feet_now: np.ndarray, feet_goal: np.ndarray, t_start_s: float, t
         where[f] = end
         t = t_land
     return steps, where
+
+
+def com_drop(feet: np.ndarray, clip_feet: np.ndarray, facing_yaw: float, per_m: float) -> np.ndarray:
+    """(0, 0, -dz): the centre of mass lowered `per_m` per metre the feet stand further apart front to
+    back than the clip has them (beyond 5 cm), so that the rear leg is not stretched straight (a straight
+    leg's foot chatters and slides: measured, forward steps over 0.15 m fell at the clip's height)."""
+    ahead = np.array([np.cos(facing_yaw), np.sin(facing_yaw)])
+    stagger = abs(float((feet[0, 0:2] - feet[1, 0:2]) @ ahead))
+    clip = abs(float((clip_feet[0, 0:2] - clip_feet[1, 0:2]) @ ahead))
+    return np.array([0.0, 0.0, -per_m * max(0.0, stagger - clip - 0.05)])

@@ -13,7 +13,7 @@ import pytest
 from sim_backend.settings import WBC_CONTROLLER, MatchSettings, PlayerSpec
 from sim_backend.skill.reference import StrokeLibrary
 from sim_backend.wbc.footsteps import StepTiming
-from sim_backend.wbc.player import WholeBodyPlayer, turn_between
+from sim_backend.wbc.player import WbcPlayerConfig, WholeBodyPlayer, turn_between
 from sim_backend.wbc.stance import paced_stroke, reach_steps
 from sim_backend.world.body_world import READY_KEY, build_body_world
 from sim_backend.world.humanoid import PlayerConfig, joint_gains
@@ -222,3 +222,48 @@ def test_a_commanded_stroke_whose_face_cannot_land_the_ball_gives_way_to_another
     seg = player.segment
     assert seg.choice.skill == own.choice.skill and math.isfinite(seg.aim_miss_m)
     assert any(f"instead of the {commanded}" in e for e in player.events)
+
+
+def _play_one_ball(player_config: dict, shot_index: int, skill: str, target=(0.8, 0.0)):
+    """One training-launcher ball (the `shot_index`-th of seed 0) played from the ready stance in the
+    drill's worlds: (the player after its plan, the drill's record of the ball)."""
+    from dataclasses import replace
+
+    from sim_backend.ballistics.flight import BallState
+    from sim_backend.ballistics.launcher import BallLauncher, LaunchSpec
+    from sim_backend.players.humanoid import BodyGroup
+    from sim_backend.world.ball_world import BallWorld
+    from training.drill import StrokeRecord, _play_ball
+
+    physics = BallPhysics()
+    rng = np.random.default_rng(0)
+    shots = [BallLauncher(0, LaunchSpec(), physics).sample(rng) for _ in range(shot_index + 1)]
+    shot = shots[shot_index]
+    group = BodyGroup([PlayerConfig()], [0], motors=[True])
+    player = WholeBodyPlayer(group.model, group.world.players[0], StrokeLibrary.load(config=PlayerConfig()),
+                             physics, 0, 0.0, replace(WbcPlayerConfig(), **player_config))  # fmt: skip
+    world = BallWorld(1, n_paddles=1, physics=physics)
+    substeps = round(group.dt_s / physics.timestep_s)
+    player.reset(0.0, group.data)
+    t = 0.0
+    world.set_ball([0], shot.pos, shot.vel, np.array([shot.spin]))
+    rec = StrokeRecord(
+        skill, target, player.plan(BallState(t, shot.pos, shot.vel, shot.spin), False, target, skill, t)
+    )
+    segment = player.segment
+    _play_ball(world, group, player, rec, t, substeps, group.world.players[0])
+    return segment, rec
+
+
+def test_a_fast_topspin_ball_no_swing_can_land_is_blocked_back_onto_the_far_half() -> None:
+    """A ball met rising (6.2 m/s toward the player, 1 m/s up, 74 rad/s of topspin) by a backhand drive
+    swinging 7.2 m/s at 37 degrees up: no face within 50 degrees of the clip's, at any pace and for none
+    of the chooser's next strokes, keeps it on the table (without blocks the player gives up aiming it).
+    A block (the paddle path in the contact window shrunk to 0.3 of the clip's about the contact point,
+    the ball's own speed carrying it back) returns it: judged by the drill's rules (its bounce on the
+    far half), not by the face search's estimate."""
+    segment, rec = _play_one_ball({"block_scale": 1.0}, 24, "backhand_drive")
+    assert rec.planned and not math.isfinite(segment.aim_miss_m)  # no swing lands it
+    segment, rec = _play_one_ball({}, 24, "backhand_drive")
+    assert segment.swing_scale == pytest.approx(0.3) and math.isfinite(segment.aim_miss_m)
+    assert rec.hit and not rec.fell and rec.outcome == "returned"
