@@ -326,7 +326,7 @@ class WholeBodyPlayer:
             if over == 0.0 and math.degrees(turn) <= self.cfg.max_face_turn_deg:
                 break
         seg = best[1]
-        if not math.isfinite(seg.aim_miss_m):
+        if block and not math.isfinite(seg.aim_miss_m):  # the last try (see `plan`)
             aim = far_half_centre(self.side) if target_xy is None else target_xy
             self.events.append(f"t={choice.t_contact_s:.3f}: no face within {self.cfg.face_turn_limit_deg:.0f} deg of "
                                f"the clip's lands the ball on the far half (target {float(aim[0]):.2f}, {float(aim[1]):.2f})")  # fmt: skip

@@ -153,6 +153,14 @@ class InverseDynamicsQP:
         self.force_sum = np.tile(self.edges, (1, 8))
         self.corner_pos = np.zeros((8, 3))
         self.limb_pairs = limb_pairs(model, player.body_ids, player.prefix) if config.self_contact else []
+        # A gap is at least the centres' distance less each shape's reach (radius + half-length): pairs
+        # further than that are skipped in one array operation.
+        self._pair_a = np.array([pr.a for pr in self.limb_pairs], int)
+        self._pair_b = np.array([pr.b for pr in self.limb_pairs], int)
+        reach = model.geom_size[:, 0] + np.where(
+            model.geom_type == mujoco.mjtGeom.mjGEOM_CAPSULE, model.geom_size[:, 1], 0.0
+        )
+        self._pair_reach = reach[self._pair_a] + reach[self._pair_b] if self.limb_pairs else np.zeros(0)
         assert FOOT_GEOMS == ("right_foot", "left_foot")
 
     # -- kinematic quantities --------------------------------------------------------------------------
@@ -315,7 +323,12 @@ class InverseDynamicsQP:
         activation distance (None: none is)."""
         cfg = self.cfg.self_contact
         rows, lower = [], []
-        for pair in self.limb_pairs:
+        if not self.limb_pairs:
+            return None
+        centres = d.geom_xpos
+        bound = np.linalg.norm(centres[self._pair_a] - centres[self._pair_b], axis=1) - self._pair_reach
+        for k in np.flatnonzero(bound <= cfg.activation_m):
+            pair = self.limb_pairs[k]
             g, normal, pa, pb = gap(self.model, d, pair)
             if g > cfg.activation_m:
                 continue
