@@ -326,10 +326,11 @@ class WholeBodyPlayer:
             if over == 0.0 and math.degrees(turn) <= self.cfg.max_face_turn_deg:
                 break
         seg = best[1]
-        if block and not math.isfinite(seg.aim_miss_m):  # the last try (see `plan`)
+        if block:  # the last try (see `plan`): no swing of any stroke tried lands the ball
             aim = far_half_centre(self.side) if target_xy is None else target_xy
-            self.events.append(f"t={choice.t_contact_s:.3f}: no face within {self.cfg.face_turn_limit_deg:.0f} deg of "
-                               f"the clip's lands the ball on the far half (target {float(aim[0]):.2f}, {float(aim[1]):.2f})")  # fmt: skip
+            self.events.append(f"t={choice.t_contact_s:.3f}: no swing's face within {self.cfg.face_turn_limit_deg:.0f} deg of the clip's "
+                               f"lands the ball on the far half (target {float(aim[0]):.2f}, {float(aim[1]):.2f}); "
+                               + ("blocked" if seg.swing_scale < 1.0 else "the clip's face"))  # fmt: skip
         self._switch(now_s, seg, float(np.clip(seg.t0_s - now_s, 0.1, self.cfg.blend_s)))
 
     def _aim(self, seg: Segment, choice: StrokeChoice, target_xy, normal: np.ndarray | None = None,

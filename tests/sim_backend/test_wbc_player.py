@@ -226,7 +226,7 @@ def test_a_commanded_stroke_whose_face_cannot_land_the_ball_gives_way_to_another
 
 def _play_one_ball(player_config: dict, shot_index: int, skill: str, target=(0.8, 0.0)):
     """One training-launcher ball (the `shot_index`-th of seed 0) played from the ready stance in the
-    drill's worlds: (the player after its plan, the drill's record of the ball)."""
+    drill's worlds: (the segment the player planned, the drill's record of the ball, the player)."""
     from dataclasses import replace
 
     from sim_backend.ballistics.flight import BallState
@@ -252,7 +252,7 @@ def _play_one_ball(player_config: dict, shot_index: int, skill: str, target=(0.8
     )
     segment = player.segment
     _play_ball(world, group, player, rec, t, substeps, group.world.players[0])
-    return segment, rec
+    return segment, rec, player
 
 
 def test_a_fast_topspin_ball_no_swing_can_land_is_blocked_back_onto_the_far_half() -> None:
@@ -262,8 +262,9 @@ def test_a_fast_topspin_ball_no_swing_can_land_is_blocked_back_onto_the_far_half
     A block (the paddle path in the contact window shrunk to 0.3 of the clip's about the contact point,
     the ball's own speed carrying it back) returns it: judged by the drill's rules (its bounce on the
     far half), not by the face search's estimate."""
-    segment, rec = _play_one_ball({"block_scale": 1.0}, 24, "backhand_drive")
+    segment, rec, _ = _play_one_ball({"block_scale": 1.0}, 24, "backhand_drive")
     assert rec.planned and not math.isfinite(segment.aim_miss_m)  # no swing lands it
-    segment, rec = _play_one_ball({}, 24, "backhand_drive")
+    segment, rec, player = _play_one_ball({}, 24, "backhand_drive")
     assert segment.swing_scale == pytest.approx(0.3) and math.isfinite(segment.aim_miss_m)
     assert rec.hit and not rec.fell and rec.outcome == "returned"
+    assert any(e.endswith("; blocked") for e in player.events)
