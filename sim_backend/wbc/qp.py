@@ -4,8 +4,9 @@ Variables x = (qacc (37), beta (32)): the body's generalised accelerations and, 
 sole, the weights of the 4 edges of a friction pyramid (mu 0.8). Hard constraints: the 6 floating-base
 rows of M qacc + h = Jc^T E beta (the feet are the only thing that pushes the body), a planted foot's
 6-D acceleration damps its velocity to zero, beta >= 0 (0 on a swing foot), at least `min_foot_force_n`
-under each planted foot, |tau| within the motors' limits, and, in double support, the capture point
-`capture_horizon_s` ahead inside the support polygon. Costs: weighted task accelerations (paddle, swing
+under each planted foot, |tau| within the motors' limits, in double support the capture point
+`capture_horizon_s` ahead inside the support polygon, and the limbs' gaps to the trunk and each other
+(sim_backend.wbc.self_contact). Costs: weighted task accelerations (paddle, swing
 foot, centre of mass through the contact forces, pelvis orientation, centroidal angular momentum,
 posture) and a small regularisation. daqp solves it (~70 variables).
 
@@ -22,7 +23,7 @@ import daqp
 import mujoco
 import numpy as np
 
-from sim_backend.wbc.self_contact import SelfContactConfig, gap, limb_pairs
+from sim_backend.wbc.self_contact import SelfContactConfig, gap, limb_pairs, reach
 from sim_backend.world.body_world import PlayerIndex
 from sim_backend.world.dimensions import GRAVITY_MPS2
 from sim_backend.world.humanoid import FOOT_GEOMS, joint_gains, joint_ranges_rad
@@ -153,14 +154,13 @@ class InverseDynamicsQP:
         self.force_sum = np.tile(self.edges, (1, 8))
         self.corner_pos = np.zeros((8, 3))
         self.limb_pairs = limb_pairs(model, player.body_ids, player.prefix) if config.self_contact else []
-        # A gap is at least the centres' distance less each shape's reach (radius + half-length): pairs
-        # further than that are skipped in one array operation.
+        # Pairs further apart than their shapes' reach plus the activation distance are skipped in one
+        # array operation per step.
         self._pair_a = np.array([pr.a for pr in self.limb_pairs], int)
         self._pair_b = np.array([pr.b for pr in self.limb_pairs], int)
-        reach = model.geom_size[:, 0] + np.where(
-            model.geom_type == mujoco.mjtGeom.mjGEOM_CAPSULE, model.geom_size[:, 1], 0.0
+        self._pair_reach = (
+            (reach(model)[self._pair_a] + reach(model)[self._pair_b]) if self.limb_pairs else np.zeros(0)
         )
-        self._pair_reach = reach[self._pair_a] + reach[self._pair_b] if self.limb_pairs else np.zeros(0)
         assert FOOT_GEOMS == ("right_foot", "left_foot")
 
     # -- kinematic quantities --------------------------------------------------------------------------
@@ -321,10 +321,10 @@ class InverseDynamicsQP:
     def _self_contact_rows(self, d: mujoco.MjData):
         """gap'' = n.(a_b - a_a) >= -kp (gap - margin) - kd gap' for each limb pair nearer than the
         activation distance (None: none is)."""
-        cfg = self.cfg.self_contact
-        rows, lower = [], []
         if not self.limb_pairs:
             return None
+        cfg = self.cfg.self_contact
+        rows, lower = [], []
         centres = d.geom_xpos
         bound = np.linalg.norm(centres[self._pair_a] - centres[self._pair_b], axis=1) - self._pair_reach
         for k in np.flatnonzero(bound <= cfg.activation_m):

@@ -47,6 +47,13 @@ def segment(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> tuple[np.n
     return centre - half, centre + half, radius
 
 
+def reach(model: mujoco.MjModel) -> np.ndarray:
+    """Per geom, how far a sphere or capsule reaches from its centre (radius + half-length): a pair's gap
+    is at least their centres' distance less both reaches."""
+    capsule = model.geom_type == int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+    return model.geom_size[:, 0] + np.where(capsule, model.geom_size[:, 1], 0.0)
+
+
 def closest_points(
     p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:

@@ -14,7 +14,7 @@ from sim_backend.skill.motion_clip import load_clip
 from sim_backend.wbc import tasks as T
 from sim_backend.wbc.body import BodyController, Command
 from sim_backend.wbc.qp import QPConfig
-from sim_backend.wbc.self_contact import closest_points, gap, limb_pairs
+from sim_backend.wbc.self_contact import closest_points, gap, limb_pairs, reach
 from sim_backend.wbc.track import ClipTrack
 from sim_backend.world.body_world import READY_KEY, build_body_world
 from sim_backend.world.humanoid import PlayerConfig
@@ -70,6 +70,9 @@ def test_gaps_are_mujocos_geom_distances(seed: int) -> None:
         want = mujoco.mj_geomDistance(m, d, pair.a, pair.b, 10.0, fromto)
         assert g == pytest.approx(want, abs=1e-6)
         assert np.linalg.norm(normal) == pytest.approx(1.0)
+        # The QP skips pairs by this bound, so it must never exceed the gap.
+        centres = np.linalg.norm(d.geom_xpos[pair.a] - d.geom_xpos[pair.b])
+        assert centres - reach(m)[pair.a] - reach(m)[pair.b] <= want + 1e-9
 
 
 def _pull_the_paddle_into_the_waist(self_contact: bool) -> tuple[int, float]:
