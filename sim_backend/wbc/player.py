@@ -308,10 +308,10 @@ class WholeBodyPlayer:
         offset[2] = 0.0
         best: tuple[float, Segment] | None = None
         starts = None if normal is not None else self._face_starts(choice.ball_at_contact(), target_xy)
-        tries = [(p, 1.0) for p in ((1.0,) if normal is not None else self.cfg.swing_paces)]
-        for pace, scale in tries + ([(1.0, self.cfg.block_scale)] if block else []):
-            if scale < 1.0 and math.isfinite(best[1].aim_miss_m):
-                break  # a block only where no swing lands the ball
+        # `block`: every pace of this stroke was searched already, none lands (see `plan`): pace 1.0 (the
+        # fallback if the block fails too), then the block.
+        paces = (1.0,) if normal is not None or block else self.cfg.swing_paces
+        for pace, scale in [(p, 1.0) for p in paces] + ([(1.0, self.cfg.block_scale)] if block else []):
             tr = self.track(stroke, pace)
             seg = Segment(tr, choice.t_contact_s - stroke.contact_s / pace, choice.yaw, shift, offset, choice=choice,
                           t_contact_s=choice.t_contact_s, n_steps=len(self.steps), clip_feet=first.feet_pos,

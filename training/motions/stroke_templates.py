@@ -232,8 +232,8 @@ TEMPLATES: dict[str, StrokeTemplate] = {
 # right foot (inverse dynamics of forehand_smash_04 at half pace). This one keeps the weight between the
 # feet (no sideways transfer), stands wider and more staggered (right foot 0.25 m back and 0.12 m out, left
 # 0.10 m forward and out), turns the pelvis 30 degrees instead of 45, swings the free arm less, and has a
-# shorter backswing and follow-through at 12 m/s: all 24 variations stand under the filter (a median
-# 9.8 m/s at contact, up to 10.7; the authored forehand drives 5.0-8.8).
+# shorter backswing and follow-through at 12 m/s: all 24 variations stand under the filter, 14 pass the
+# inverse-dynamics gate (6.2-10.8 m/s at contact, median 9.0; the feasible forehand drives 5.0-8.8).
 WHOLE_BODY_SMASH = replace(
     TEMPLATES["forehand_smash"],
     speed_mps=12.0,
