@@ -16,7 +16,7 @@ The interface is the skill controller's (reset, act, plan, serve_toss, plan_serv
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import mujoco
 import numpy as np
@@ -36,8 +36,9 @@ from sim_backend.wbc.balance import BalancePlan
 from sim_backend.wbc.body import BodyController, Command, StepLog, SwingGoal
 from sim_backend.wbc.choice import StanceChooser
 from sim_backend.wbc.footsteps import FootStep, StepTiming
+from sim_backend.wbc.segment import Blend, Segment
 from sim_backend.wbc.stance import authored_shift, com_drop, paced_library, reach_steps, whole_body_library
-from sim_backend.wbc.track import ClipKinematics, ClipTrack, TrackSample, blend_sample, rotation_vector
+from sim_backend.wbc.track import ClipKinematics, ClipTrack, TrackSample, rotation_vector
 from sim_backend.world.body_world import FALL_PELVIS_Z_M, PlayerIndex
 from sim_backend.world.dimensions import BALL, PADDLE
 
@@ -84,56 +85,14 @@ class WbcPlayerConfig:
     face_tolerance_m: float = 0.15  # an aimed face landing this close to the target counts as on target
     face_turn_cost_m_per_rad: float = 1.0  # landing miss traded for the face's turn from the clip's
     face_turn_limit_deg: float = 50.0  # no aimed face turns further from the clip's (else the clip's face)
-
-
-@dataclass
-class Segment:
-    """What the body follows: a clip placed on the floor, from `t0_s` (clip time 0)."""
-
-    track: ClipTrack
-    t0_s: float
-    yaw: float
-    shift: np.ndarray
-    com_offset: np.ndarray  # where the feet are against where the clip has them (x, y, 0)
-    hold: bool = False  # the ready stance: the clip's first frame, held
-    choice: StrokeChoice | None = None
-    t_contact_s: float = math.nan
-    paddle_shift: np.ndarray = field(default_factory=lambda: np.zeros(3))  # window goal minus clip paddle
-    face_turn: np.ndarray = field(default_factory=lambda: np.eye(3))
-    aim_miss_m: float = 0.0  # the aimed face's predicted landing miss
-    swing_scale: float = 1.0  # the window's paddle path about the contact point (< 1: a block)
-    at_contact: TrackSample | None = None  # the clip at the contact
-    n_steps: int = 0
-    clip_feet: np.ndarray | None = None  # the clip's soles at its first frame, placed
-    slow_from_s: float = math.inf
-    slow: float = 1.0
-    logged: bool = False
-
-    def sample(self, t_s: float) -> TrackSample:
-        """The clip at `t_s`; after `slow_from_s` its time runs at `slow` (the follow-through, slowed:
-        it decides nothing about the ball and its deceleration is what the hips cannot hold)."""
-        if self.hold:
-            s = self.track.sample(0.0, self.yaw, self.shift)
-        elif t_s <= self.slow_from_s:
-            s = self.track.sample(t_s - self.t0_s, self.yaw, self.shift)
-        else:
-            k = self.slow
-            s = self.track.sample(
-                self.slow_from_s - self.t0_s + k * (t_s - self.slow_from_s), self.yaw, self.shift
-            )
-            for name in ("qvel", "com_vel", "paddle_vel", "paddle_angvel"):
-                setattr(s, name, k * getattr(s, name))
-            for name in ("qacc", "com_acc", "paddle_acc", "paddle_angacc"):
-                setattr(s, name, k * k * getattr(s, name))
-        s.com = s.com + self.com_offset
-        return s
-
-    @property
-    def end_s(self) -> float:
-        if self.hold:
-            return math.inf
-        end = self.t0_s + self.track.duration_s
-        return end if end <= self.slow_from_s else self.slow_from_s + (end - self.slow_from_s) / self.slow
+    # A new stroke planned while the last one still plays crossfades from it (its motion carries on as it
+    # fades) instead of from its pose held still, which stopped a follow-through's swing in one step.
+    crossfade: bool = True
+    # The hinges kept within this much of the fastest any stroke of the library moves them (at least
+    # `min_joint_speed`, rad/s): the QP's own solutions otherwise swung free arms, neck and wrists at 40-100
+    # rad/s (docs/wbc.md, "Joint speeds").
+    joint_speed_scale: float | None = 1.2
+    min_joint_speed: float = 5.0
 
 
 class WholeBodyPlayer:
@@ -156,6 +115,10 @@ class WholeBodyPlayer:
         self.kin = ClipKinematics(library.config)
         self._tracks: dict[tuple[int, float], ClipTrack] = {}
         self.ready = self.track(self.library.ready)
+        if config.joint_speed_scale is not None:
+            fastest = np.max([np.abs(self.track(st).qvel[:, 6:]).max(axis=0) for ss in self.library.strokes.values()
+                              for st in ss], axis=0)  # fmt: skip
+            self.body.qp.speed_limits = np.maximum(config.joint_speed_scale * fastest, config.min_joint_speed)
         ready0 = self.ready.sample(0.0, facing_yaw)
         self.home = ready0.feet_pos  # the ready stance's soles at home
         self.home_rot = ready0.feet_rot  # flat, facing the net: a swing foot's
@@ -167,7 +130,7 @@ class WholeBodyPlayer:
         self.steps: list[FootStep] = []
         self.balance: BalancePlan | None = None
         self.balance_end_s = -math.inf
-        self.blend: tuple[TrackSample, float, float] | None = None  # from, start, duration
+        self.blend: Blend | None = None
         self.last_sample: TrackSample | None = None
         self.last: StepLog | None = None
         self.events: list[str] = []
@@ -228,8 +191,24 @@ class WholeBodyPlayer:
 
     def _switch(self, t_s: float, seg: Segment, blend_s: float) -> None:
         if self.last_sample is not None and blend_s > 0:
-            self.blend = (self.last_sample, t_s, blend_s)
+            b, old = self.blend, self.segment
+            if b is not None and b.t0_s == t_s:  # another try at the same instant (see `plan`): its source
+                src = b.source
+            elif self.cfg.crossfade and b is None and old is not None and not old.hold and t_s < old.end_s:
+                src = old  # a stroke still playing: crossfaded
+            else:
+                src = self.last_sample
+            self.blend = Blend(src, t_s, blend_s)
         self.segment = seg
+
+    def _sample(self, seg: Segment, t_s: float, data: mujoco.MjData) -> TrackSample:
+        """What `seg` asks at `t_s`, its centre of mass lowered for the feet's stagger (`com_drop`)."""
+        s = seg.sample(t_s)
+        if seg.clip_feet is not None:
+            s.com = s.com + com_drop(
+                self._planted_feet(t_s, data)[0], seg.clip_feet, self.facing_yaw, self.cfg.com_drop_per_m
+            )
+        return s
 
     # -- the controller interface ------------------------------------------------------------------------
 
@@ -374,18 +353,15 @@ class WholeBodyPlayer:
         if seg.choice is not None and t_s > seg.end_s + self.cfg.recover_after_s:
             self._recover(t_s, data)
             seg = self.segment
-        s = seg.sample(t_s)
-        if seg.clip_feet is not None:
-            s.com = s.com + com_drop(
-                self._planted_feet(t_s, data)[0], seg.clip_feet, self.facing_yaw, self.cfg.com_drop_per_m
-            )
+        s = self._sample(seg, t_s, data)
         if self.blend is not None:
-            frm, t_b, dur = self.blend
-            w = (t_s - t_b) / dur
-            if w >= 1.0:
+            if self.blend.done(t_s):
                 self.blend = None
             else:
-                s = blend_sample(frm, s, max(w, 0.0))
+                src = self.blend.source
+                s = self.blend.apply(
+                    t_s, s, self._sample(src, t_s, data) if isinstance(src, Segment) else None
+                )
         self.last_sample = s
         swing: dict[int, SwingGoal] = {}
         planted = [True, True]

@@ -49,6 +49,10 @@ class QPConfig:
     limit_horizon_s: float = 0.02
     limit_margin_rad: float = 0.01
     soft_feet_weight: float = 1e4  # fallback before dropping the torque limits (0: none)
+    # Joint speeds (`InverseDynamicsQP.speed_limits`) as bounds on qacc: at most the limit `speed_horizon_s`
+    # ahead; a joint already faster slows by at most `speed_decel_max` (a bound the torques can meet).
+    speed_horizon_s: float = 0.05
+    speed_decel_max: float = 300.0
     capture_margin_m: float = 0.01
     # The limbs kept off the trunk and each other (sim_backend.wbc.self_contact; None: not modelled).
     self_contact: SelfContactConfig | None = SelfContactConfig()
@@ -144,6 +148,10 @@ class InverseDynamicsQP:
         self.ranges = joint_ranges_rad(player.config) + np.array(
             [config.limit_margin_rad, -config.limit_margin_rad]
         )
+        # (31,) the hinges' speeds (rad/s) the QP keeps within (None: any). Without them the QP reaches a
+        # paddle goal with whatever joint is cheapest: free arms, neck and wrists at 40-100 rad/s, flailing
+        # into the body and tipping it (docs/wbc.md, "Joint speeds").
+        self.speed_limits: np.ndarray | None = None
         self.pelvis = int(player.body_ids[0])
         self.mass = float(model.body_subtreemass[self.pelvis])
         self._full_m = np.zeros((model.nv, model.nv))
@@ -254,6 +262,13 @@ class InverseDynamicsQP:
             q, qd = d.qpos[self.p.joint_qpos], d.qvel[self.p.joint_qvel]
             lo_j[6:nv] = 2.0 * (self.ranges[:, 0] - q - qd * h_s) / (h_s * h_s)
             hi_j[6:nv] = 2.0 * (self.ranges[:, 1] - q - qd * h_s) / (h_s * h_s)
+        if self.speed_limits is not None:
+            qd = d.qvel[self.p.joint_qvel]
+            t_v, cap = cfg.speed_horizon_s, cfg.speed_decel_max
+            hi_v = np.maximum((self.speed_limits - qd) / t_v, -cap)
+            lo_v = np.minimum((-self.speed_limits - qd) / t_v, cap)
+            lo_j[6:nv] = np.maximum(lo_j[6:nv], lo_v)
+            hi_j[6:nv] = np.maximum(np.minimum(hi_j[6:nv], hi_v), lo_j[6:nv])
         hess = np.zeros((self.n, self.n))
         grad = np.zeros(self.n)
         for t in tasks:

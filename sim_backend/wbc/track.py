@@ -170,13 +170,23 @@ class ClipKinematics(ReferenceKinematics):
         return com, pad_pos, pad_rot, feet_pos, feet_rot
 
 
-def blend_sample(a: TrackSample, b: TrackSample, w: float) -> TrackSample:
-    """Posture, pelvis and CoM from `a` (frozen) toward `b` by the smooth weight of `w` in [0, 1]."""
+def blend_sample(a: TrackSample, b: TrackSample, w: float, moving: bool = False) -> TrackSample:
+    """Posture, pelvis and CoM from `a` toward `b` by the smooth weight of `w` in [0, 1]. `a` is held still
+    (its rates count as zero), or with `moving` it is moving: rates and accelerations blended too."""
     w = w * w * (3.0 - 2.0 * w)
-    q = (1 - w) * a.qpos + w * b.qpos
+    qa = a.qpos.copy()
+    if float(qa[3:7] @ b.qpos[3:7]) < 0.0:  # the same root rotation, the nearer sign
+        qa[3:7] = -qa[3:7]
+    q = (1 - w) * qa + w * b.qpos
     q[3:7] /= np.linalg.norm(q[3:7])
     b.qpos = q
-    b.qvel = w * b.qvel
-    b.qacc = w * b.qacc
     b.com = (1 - w) * a.com + w * b.com
+    if moving:
+        b.qvel = (1 - w) * a.qvel + w * b.qvel
+        b.qacc = (1 - w) * a.qacc + w * b.qacc
+        b.com_vel = (1 - w) * a.com_vel + w * b.com_vel
+        b.com_acc = (1 - w) * a.com_acc + w * b.com_acc
+    else:
+        b.qvel = w * b.qvel
+        b.qacc = w * b.qacc
     return b

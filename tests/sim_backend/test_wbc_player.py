@@ -268,3 +268,30 @@ def test_a_fast_topspin_ball_no_swing_can_land_is_blocked_back_onto_the_far_half
     assert segment.swing_scale == pytest.approx(0.3) and math.isfinite(segment.aim_miss_m)
     assert rec.hit and not rec.fell and rec.outcome == "returned"
     assert any(e.endswith("; blocked") for e in player.events)
+
+
+def test_a_stroke_planned_in_a_follow_through_crossfades_from_it(library) -> None:
+    from sim_backend.players.humanoid import BodyGroup
+    from sim_backend.wbc.segment import Segment
+
+    group = BodyGroup([PlayerConfig()], [0], motors=[True])
+    player = WholeBodyPlayer(group.model, group.world.players[0], library, BallPhysics(), 0, 0.0)
+    player.reset(0.0, group.data)
+    stroke = library.strokes["forehand_drive"][0]
+    old = Segment(player.track(stroke), 0.0, 0.0, np.zeros(3), np.zeros(3))
+    new = player._ready_segment(0.0, player.feet_now(group.data))
+    player.segment, player.last_sample = old, old.sample(0.5)
+    player._switch(0.5, new, 0.2)
+    assert player.blend.source is old  # the old stroke keeps playing as it fades
+    player._switch(0.5, new, 0.2)  # another try at the same instant (plan's alternatives)
+    assert player.blend.source is old
+    # Once the old stroke has ended: from its last pose, held.
+    player.segment, player.blend = old, None
+    player._switch(old.end_s + 0.1, new, 0.2)
+    assert player.blend.source is player.last_sample
+    # The hinges' speed limits: 1.2 x the fastest any of the player's strokes moves each, at least 5 rad/s.
+    limits = player.body.qp.speed_limits
+    for ss in player.library.strokes.values():
+        for st in ss:
+            assert np.all(np.abs(player.track(st).qvel[:, 6:]) * 1.2 <= limits + 1e-9)
+    assert np.all(limits >= 5.0)
