@@ -5,10 +5,10 @@ sole, the weights of the 4 edges of a friction pyramid (mu 0.8). Hard constraint
 rows of M qacc + h = Jc^T E beta (the feet are the only thing that pushes the body), a planted foot's
 6-D acceleration damps its velocity to zero, beta >= 0 (0 on a swing foot), at least `min_foot_force_n`
 under each planted foot, |tau| within the motors' limits, in double support the capture point
-`capture_horizon_s` ahead inside the support polygon, and the limbs' gaps to the trunk and each other
-(sim_backend.wbc.self_contact). Costs: weighted task accelerations (paddle, swing
-foot, centre of mass through the contact forces, pelvis orientation, centroidal angular momentum,
-posture) and a small regularisation. daqp solves it (~70 variables).
+`capture_horizon_s` ahead inside the support polygon, the limbs' gaps to the trunk and each other and
+the body's to the table top and the net (sim_backend.wbc.self_contact), and the hinges' speeds. Costs:
+weighted task accelerations (paddle, swing foot, centre of mass through the contact forces, pelvis
+orientation, centroidal angular momentum, posture) and a small regularisation. daqp solves it (~70 variables).
 
 Numbers that made this stand on this body and these clips are in ../shared/FACTS.md ("Controlling this
 humanoid") and docs/wbc.md.
@@ -23,7 +23,15 @@ import daqp
 import mujoco
 import numpy as np
 
-from sim_backend.wbc.self_contact import SelfContactConfig, gap, limb_pairs, reach
+from sim_backend.wbc.self_contact import (
+    SelfContactConfig,
+    box_bound,
+    gap,
+    limb_pairs,
+    obstacle_gap,
+    obstacle_pairs,
+    reach,
+)
 from sim_backend.world.body_world import PlayerIndex
 from sim_backend.world.dimensions import GRAVITY_MPS2
 from sim_backend.world.humanoid import FOOT_GEOMS, joint_gains, joint_ranges_rad
@@ -169,6 +177,14 @@ class InverseDynamicsQP:
         self._pair_reach = (
             (reach(model)[self._pair_a] + reach(model)[self._pair_b]) if self.limb_pairs else np.zeros(0)
         )
+        sc = config.self_contact
+        # The body's spheres and capsules against the table top and the net (fixed in the world).
+        self.obstacle_pairs = (
+            obstacle_pairs(model, player.body_ids) if sc is not None and sc.obstacles else []
+        )
+        self._obs_a = np.array([pr.a for pr in self.obstacle_pairs], int)
+        self._obs_b = np.array([pr.b for pr in self.obstacle_pairs], int)
+        self._obs_reach = reach(model)[self._obs_a] if self.obstacle_pairs else np.zeros(0)
         assert FOOT_GEOMS == ("right_foot", "left_foot")
 
     # -- kinematic quantities --------------------------------------------------------------------------
@@ -248,6 +264,9 @@ class InverseDynamicsQP:
             blocks["force"] = (np.array(force_rows), np.full(k, cfg.min_foot_force_n), np.full(k, BIG))
         if capture and all(planted):
             blocks["capture"] = self._capture_rows(d, corner_pos)
+        clear = self._obstacle_rows(d)
+        if clear is not None:
+            blocks["obstacles"] = clear
         apart = self._self_contact_rows(d)
         if apart is not None:
             blocks["self contact"] = apart
@@ -277,8 +296,12 @@ class InverseDynamicsQP:
         hess[np.arange(nv), np.arange(nv)] += cfg.qacc_reg
         hess[np.arange(nv, self.n), np.arange(nv, self.n)] += cfg.force_reg
         x, status = self._qp(hess, grad, a_eq, b_eq, list(blocks.values()), lo_j, hi_j)
-        for margin, what in (("capture", "capture point"), ("self contact", "self-contact gap")):
-            # The margins first, the capture point before the limbs' gap: the torque limits are the
+        for margin, what in (
+            ("capture", "capture point"),
+            ("obstacles", "table clearance"),
+            ("self contact", "self-contact gap"),
+        ):
+            # The margins first (the capture point, then the table, then the limbs' gap): the torque limits are the
             # body's, these are margins.
             if x is None and margin in blocks:
                 del blocks[margin]
@@ -355,6 +378,31 @@ class InverseDynamicsQP:
             row[: self.nv] = j
             rows.append(row)
             lower.append(-cfg.kp * (g - cfg.margin_m) - cfg.kd * rate - float(normal @ (jdb[0:3] - jda[0:3])))
+        if not rows:
+            return None
+        return np.array(rows), np.array(lower), np.full(len(rows), BIG)
+
+    def _obstacle_rows(self, d: mujoco.MjData):
+        """The same rows for the body's spheres and capsules against the table top and the net, which do
+        not move: gap'' = n . a_limb, n from the obstacle toward the limb (None: none is near)."""
+        if not self.obstacle_pairs:
+            return None
+        cfg = self.cfg.self_contact
+        rows, lower = [], []
+        near = box_bound(d, self.model, self._obs_a, self._obs_b) - self._obs_reach
+        for k in np.flatnonzero(near <= cfg.activation_m):
+            pair = self.obstacle_pairs[k]
+            g, away, point = obstacle_gap(self.model, d, pair)
+            if g > cfg.activation_m:
+                continue
+            ja, jda = self.jacobians(d, point, int(self.model.geom_bodyid[pair.a]), dot=True)
+            j = away @ ja[0:3]
+            row = np.zeros(self.n)
+            row[: self.nv] = j
+            rows.append(row)
+            lower.append(
+                -cfg.kp * (g - cfg.margin_m) - cfg.kd * float(j @ d.qvel[self.dofs]) - float(away @ jda[0:3])
+            )
         if not rows:
             return None
         return np.array(rows), np.array(lower), np.full(len(rows), BIG)

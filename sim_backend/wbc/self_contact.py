@@ -11,6 +11,10 @@ Switching the collisions off instead doubled the falls.
 So the QP sees them: for every pair of the player's sphere and capsule geoms that MuJoCo lets collide
 and that has an arm or hand in it, the gap between the two shapes (their axes' closest points, less
 the radii) obeys  gap'' >= -kp (gap - margin) - kd gap'  once it is under `activation_m`.
+
+The same rows keep the body's spheres and capsules off the solid world (the table top and the net, which
+do not move; the gap is MuJoCo's `mj_geomDistance`): in humanoid rallies the players leaned their thighs
+on the table's end and rested the free hand and forearm on its top, forces the QP did not know.
 """
 
 from __future__ import annotations
@@ -21,6 +25,8 @@ import mujoco
 import numpy as np
 
 LIMB_GEOMS = ("upper_arm", "lower_arm", "hand")  # name endings, after the player's prefix and side
+# The solid world the body can lean on: the table top and the net (sim_backend.world.body_world).
+OBSTACLES = ("table_solid", "net_solid")
 
 
 @dataclass(frozen=True)
@@ -29,6 +35,7 @@ class SelfContactConfig:
     margin_m: float = 0.005  # the gap they keep
     kp: float = 900.0
     kd: float = 60.0
+    obstacles: bool = True  # also every sphere and capsule of the body against the table and the net
 
 
 @dataclass(frozen=True)
@@ -130,3 +137,43 @@ def gap(
     dist = float(np.linalg.norm(diff))
     normal = diff / dist if dist > 1e-9 else np.array([0.0, 0.0, 1.0])
     return dist - ra - rb, normal, pa, pb
+
+
+def obstacle_pairs(model: mujoco.MjModel, body_ids, names: tuple[str, ...] = OBSTACLES) -> list[GeomPair]:
+    """(a, b) pairs of the player's sphere and capsule geoms `a` and the world's obstacles `b` (boxes fixed
+    in the world, by name; absent ones skipped) that MuJoCo's collision filter lets touch."""
+    bodies = {int(b) for b in body_ids}
+    shapes = (int(mujoco.mjtGeom.mjGEOM_SPHERE), int(mujoco.mjtGeom.mjGEOM_CAPSULE))
+    walls = [g for g in (mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names) if g >= 0]
+    return [
+        GeomPair(a, b)
+        for a in range(model.ngeom)
+        if int(model.geom_bodyid[a]) in bodies and int(model.geom_type[a]) in shapes
+        for b in walls
+        if model.geom_contype[a] & model.geom_conaffinity[b]
+        or model.geom_contype[b] & model.geom_conaffinity[a]
+    ]
+
+
+def box_bound(data: mujoco.MjData, model: mujoco.MjModel, geoms: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """Per pair, the distance from geom `geoms[k]`'s centre to box `boxes[k]` (0 inside): at most the
+    shapes' gap plus the geom's reach."""
+    rel = data.geom_xpos[geoms] - data.geom_xpos[boxes]
+    local = np.einsum("kji,kj->ki", data.geom_xmat[boxes].reshape(-1, 3, 3), rel)  # R^T rel
+    outside = np.maximum(np.abs(local) - model.geom_size[boxes], 0.0)
+    return np.linalg.norm(outside, axis=1)
+
+
+def obstacle_gap(model: mujoco.MjModel, data: mujoco.MjData, pair: GeomPair,
+                 distmax: float = 1.0) -> tuple[float, np.ndarray, np.ndarray]:  # fmt: skip
+    """MuJoCo's signed distance between the limb `pair.a` and the fixed obstacle `pair.b`
+    (`mj_geomDistance`), the unit normal from the obstacle toward the limb, and the limb's nearest point."""
+    fromto = np.zeros(6)
+    dist = float(mujoco.mj_geomDistance(model, data, pair.a, pair.b, distmax, fromto))
+    on_limb, on_wall = fromto[0:3], fromto[3:6]
+    away = (on_limb - on_wall) * (1.0 if dist >= 0.0 else -1.0)
+    n = float(np.linalg.norm(away))
+    if n < 1e-9:  # touching: from the obstacle's point toward the limb's centre
+        away = data.geom_xpos[pair.a] - on_wall
+        n = max(float(np.linalg.norm(away)), 1e-9)
+    return dist, away / n, on_limb.copy()

@@ -14,7 +14,17 @@ from sim_backend.skill.motion_clip import load_clip
 from sim_backend.wbc import tasks as T
 from sim_backend.wbc.body import BodyController, Command
 from sim_backend.wbc.qp import QPConfig
-from sim_backend.wbc.self_contact import closest_points, gap, limb_pairs, reach
+from sim_backend.wbc.self_contact import (
+    GeomPair,
+    SelfContactConfig,
+    box_bound,
+    closest_points,
+    gap,
+    limb_pairs,
+    obstacle_gap,
+    obstacle_pairs,
+    reach,
+)
 from sim_backend.wbc.track import ClipTrack
 from sim_backend.world.body_world import READY_KEY, build_body_world
 from sim_backend.world.humanoid import PlayerConfig
@@ -108,4 +118,71 @@ def test_the_qp_keeps_the_arm_off_the_waist_where_the_paddle_goal_pulls_it_in() 
     touching, smallest = _pull_the_paddle_into_the_waist(self_contact=False)
     assert touching > 10 and smallest < 0.0  # the goal does drive the forearm into the body
     touching, smallest = _pull_the_paddle_into_the_waist(self_contact=True)
+    assert touching == 0 and smallest > 0.0
+
+
+def test_obstacle_pairs_are_the_bodys_shapes_against_the_table_and_net() -> None:
+    world = build_body_world([PlayerConfig()], motors=[True])
+    m, p = world.model, world.players[0]
+    pairs = obstacle_pairs(m, p.body_ids)
+    walls = {m.geom(pr.b).name for pr in pairs}
+    shapes = {m.geom(pr.a).name.removeprefix(p.prefix) for pr in pairs}
+    assert walls == {"table_solid", "net_solid"}
+    assert {"right_hand", "right_lower_arm", "right_thigh", "head", "torso"} <= shapes
+    assert not any("foot" in n or "blade" in n for n in shapes)  # boxes and the blade are not rows
+
+
+def test_box_bound_is_the_distance_to_the_box_by_hand() -> None:
+    world = build_body_world([PlayerConfig()], motors=[True])
+    m, p = world.model, world.players[0]
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
+    mujoco.mj_forward(m, d)
+    table = m.geom("table_solid").id
+    head = m.geom(f"{p.prefix}head").id
+    # The table top (TableDims): |x| <= 1.37, |y| <= 0.7625, its surface at z = 0.76; the head behind its
+    # end and above it: sqrt(dx^2 + dz^2).
+    c = d.geom_xpos[head]
+    assert abs(c[0]) > 1.37 and abs(c[1]) < 0.7625 and c[2] > 0.76
+    want = np.hypot(abs(c[0]) - 1.37, c[2] - 0.76)
+    assert box_bound(d, m, np.array([head]), np.array([table]))[0] == pytest.approx(want, abs=1e-9)
+    g, away, _ = obstacle_gap(m, d, GeomPair(head, table))
+    assert g == pytest.approx(mujoco.mj_geomDistance(m, d, head, table, 1.0, np.zeros(6)))
+    assert g >= want - reach(m)[head] - 1e-9 and abs(np.linalg.norm(away) - 1.0) < 1e-9
+
+
+def _pull_the_hand_into_the_table(clear: bool) -> tuple[int, float]:
+    """0.6 s with the paddle's goal 3 cm inside the table top, 0.2 m beyond its end (weight 100), the
+    blade's own collisions off (the rows are for the body's shapes): steps with a MuJoCo contact between
+    the arm and the table, and the smallest distance between them."""
+    world = build_body_world([PlayerConfig()], motors=[True])
+    m, p = world.model, world.players[0]
+    m.geom_contype[m.geom(f"{p.prefix}blade").id] = 0
+    m.geom_conaffinity[m.geom(f"{p.prefix}blade").id] = 0
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
+    sc = SelfContactConfig(obstacles=clear)
+    body = BodyController(m, p, qp=replace(QPConfig(), self_contact=sc))
+    s = ClipTrack(load_clip(MOTIONS / "ready.npz"), PlayerConfig()).sample(0.0)
+    mujoco.mj_forward(m, d)
+    table = m.geom("table_solid").id
+    arm = {m.geom(f"{p.prefix}{n}").id for n in ("right_upper_arm", "right_lower_arm", "right_hand")}
+    hand = d.site_xpos[p.paddle_site_id]
+    goal = T.PaddleGoal(np.array([-1.37 + 0.2, hand[1], 0.76 - 0.03]), s.paddle_rot,
+                        np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))  # fmt: skip
+    touching, smallest, fromto = 0, np.inf, np.zeros(6)
+    for _ in range(int(0.6 / m.opt.timestep)):
+        log = body.step(float(d.time), d, Command(s, paddle=goal, paddle_weight=100.0))
+        assert not log.status.startswith("no solution")
+        touching += any({c.geom1, c.geom2} & arm and table in (c.geom1, c.geom2) for c in d.contact[: d.ncon])
+        smallest = min(smallest, *(mujoco.mj_geomDistance(m, d, a, table, 1.0, fromto) for a in arm))
+        mujoco.mj_step(m, d)
+    assert d.qpos[p.root_qpos.start + 2] > 0.8  # still standing
+    return touching, smallest
+
+
+def test_the_qp_keeps_the_arm_off_the_table_where_the_paddle_goal_is_inside_it() -> None:
+    touching, smallest = _pull_the_hand_into_the_table(clear=False)
+    assert touching > 10 and smallest < 0.0  # the goal does press the hand into the table
+    touching, smallest = _pull_the_hand_into_the_table(clear=True)
     assert touching == 0 and smallest > 0.0
