@@ -301,8 +301,7 @@ class InverseDynamicsQP:
             ("obstacles", "table clearance"),
             ("self contact", "self-contact gap"),
         ):
-            # The margins first (the capture point, then the table, then the limbs' gap): the torque limits are the
-            # body's, these are margins.
+            # The margins first, in this order: the torque limits are the body's, these are margins.
             if x is None and margin in blocks:
                 del blocks[margin]
                 x, _ = self._qp(hess, grad, a_eq, b_eq, list(blocks.values()), lo_j, hi_j)
@@ -362,7 +361,7 @@ class InverseDynamicsQP:
         if not self.limb_pairs:
             return None
         cfg = self.cfg.self_contact
-        rows, lower = [], []
+        rows = []
         centres = d.geom_xpos
         bound = np.linalg.norm(centres[self._pair_a] - centres[self._pair_b], axis=1) - self._pair_reach
         for k in np.flatnonzero(bound <= cfg.activation_m):
@@ -372,15 +371,10 @@ class InverseDynamicsQP:
                 continue
             ja, jda = self.jacobians(d, pa, int(self.model.geom_bodyid[pair.a]), dot=True)
             jb, jdb = self.jacobians(d, pb, int(self.model.geom_bodyid[pair.b]), dot=True)
-            j = normal @ (jb[0:3] - ja[0:3])
-            rate = float(j @ d.qvel[self.dofs])
-            row = np.zeros(self.n)
-            row[: self.nv] = j
-            rows.append(row)
-            lower.append(-cfg.kp * (g - cfg.margin_m) - cfg.kd * rate - float(normal @ (jdb[0:3] - jda[0:3])))
-        if not rows:
-            return None
-        return np.array(rows), np.array(lower), np.full(len(rows), BIG)
+            rows.append(
+                self._gap_row(d, normal @ (jb[0:3] - ja[0:3]), g, float(normal @ (jdb[0:3] - jda[0:3])))
+            )
+        return self._gap_block(rows)
 
     def _obstacle_rows(self, d: mujoco.MjData):
         """The same rows for the body's spheres and capsules against the table top and the net, which do
@@ -388,24 +382,29 @@ class InverseDynamicsQP:
         if not self.obstacle_pairs:
             return None
         cfg = self.cfg.self_contact
-        rows, lower = [], []
-        near = box_bound(d, self.model, self._obs_a, self._obs_b) - self._obs_reach
+        rows = []
+        near = box_bound(self.model, d, self._obs_a, self._obs_b) - self._obs_reach
         for k in np.flatnonzero(near <= cfg.activation_m):
             pair = self.obstacle_pairs[k]
             g, away, point = obstacle_gap(self.model, d, pair)
             if g > cfg.activation_m:
                 continue
             ja, jda = self.jacobians(d, point, int(self.model.geom_bodyid[pair.a]), dot=True)
-            j = away @ ja[0:3]
-            row = np.zeros(self.n)
-            row[: self.nv] = j
-            rows.append(row)
-            lower.append(
-                -cfg.kp * (g - cfg.margin_m) - cfg.kd * float(j @ d.qvel[self.dofs]) - float(away @ jda[0:3])
-            )
+            rows.append(self._gap_row(d, away @ ja[0:3], g, float(away @ jda[0:3])))
+        return self._gap_block(rows)
+
+    def _gap_row(self, d: mujoco.MjData, j: np.ndarray, g: float, jdq: float) -> tuple[np.ndarray, float]:
+        """gap'' = j qacc + jdq >= -kp (gap - margin) - kd gap', gap' = j qd: (the row on x, its lower bound)."""
+        cfg = self.cfg.self_contact
+        row = np.zeros(self.n)
+        row[: self.nv] = j
+        return row, -cfg.kp * (g - cfg.margin_m) - cfg.kd * float(j @ d.qvel[self.dofs]) - jdq
+
+    @staticmethod
+    def _gap_block(rows: list[tuple[np.ndarray, float]]):
         if not rows:
             return None
-        return np.array(rows), np.array(lower), np.full(len(rows), BIG)
+        return np.array([r for r, _ in rows]), np.array([lo for _, lo in rows]), np.full(len(rows), BIG)
 
     def _qp(self, hess, grad, a_eq, b_eq, blocks, lo_x, hi_x):
         a = np.vstack([a_eq, *(blk[0] for blk in blocks)])

@@ -155,7 +155,7 @@ def obstacle_pairs(model: mujoco.MjModel, body_ids, names: tuple[str, ...] = OBS
     ]
 
 
-def box_bound(data: mujoco.MjData, model: mujoco.MjModel, geoms: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+def box_bound(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     """Per pair, the distance from geom `geoms[k]`'s centre to box `boxes[k]` (0 inside): at most the
     shapes' gap plus the geom's reach."""
     rel = data.geom_xpos[geoms] - data.geom_xpos[boxes]

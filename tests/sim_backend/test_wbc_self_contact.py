@@ -145,7 +145,7 @@ def test_box_bound_is_the_distance_to_the_box_by_hand() -> None:
     c = d.geom_xpos[head]
     assert abs(c[0]) > 1.37 and abs(c[1]) < 0.7625 and c[2] > 0.76
     want = np.hypot(abs(c[0]) - 1.37, c[2] - 0.76)
-    assert box_bound(d, m, np.array([head]), np.array([table]))[0] == pytest.approx(want, abs=1e-9)
+    assert box_bound(m, d, np.array([head]), np.array([table]))[0] == pytest.approx(want, abs=1e-9)
     g, away, _ = obstacle_gap(m, d, GeomPair(head, table))
     assert g == pytest.approx(mujoco.mj_geomDistance(m, d, head, table, 1.0, np.zeros(6)))
     assert g >= want - reach(m)[head] - 1e-9 and abs(np.linalg.norm(away) - 1.0) < 1e-9
