@@ -100,17 +100,25 @@ def _pull_the_paddle_into_the_waist(self_contact: bool) -> tuple[int, float]:
     arm = {m.geom(f"{p.prefix}{n}").id for n in ("right_upper_arm", "right_lower_arm", "right_hand")}
     goal = T.PaddleGoal(d.geom_xpos[m.geom(f"{p.prefix}upper_waist").id].copy(), s.paddle_rot,
                         np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))  # fmt: skip
+    return _press(m, p, d, body, Command(s, paddle=goal, paddle_weight=100.0), 0.5, arm, trunk, 0.85)
+
+
+def _press(
+    m, p, d, body, cmd, seconds: float, arm: set, against: set, standing_z: float
+) -> tuple[int, float]:
+    """`seconds` of `cmd` on `body`: steps with a MuJoCo contact between a geom of `arm` and one of
+    `against`, and the smallest distance between them (MuJoCo's); the body must still stand."""
     touching, smallest, fromto = 0, np.inf, np.zeros(6)
-    for _ in range(int(0.5 / m.opt.timestep)):
-        log = body.step(float(d.time), d, Command(s, paddle=goal, paddle_weight=100.0))
+    for _ in range(int(seconds / m.opt.timestep)):
+        log = body.step(float(d.time), d, cmd)
         assert not log.status.startswith("no solution")
         pairs = {(c.geom1, c.geom2) for c in d.contact[: d.ncon]}
-        touching += any((a in trunk and b in arm) or (b in trunk and a in arm) for a, b in pairs)
+        touching += any((a in against and b in arm) or (b in against and a in arm) for a, b in pairs)
         smallest = min(
-            smallest, *(mujoco.mj_geomDistance(m, d, a, b, 1.0, fromto) for a in trunk for b in arm)
+            smallest, *(mujoco.mj_geomDistance(m, d, a, b, 1.0, fromto) for a in against for b in arm)
         )
         mujoco.mj_step(m, d)
-    assert d.qpos[p.root_qpos.start + 2] > 0.85  # still standing
+    assert d.qpos[p.root_qpos.start + 2] > standing_z  # still standing
     return touching, smallest
 
 
@@ -170,15 +178,7 @@ def _pull_the_hand_into_the_table(clear: bool) -> tuple[int, float]:
     hand = d.site_xpos[p.paddle_site_id]
     goal = T.PaddleGoal(np.array([-1.37 + 0.2, hand[1], 0.76 - 0.03]), s.paddle_rot,
                         np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))  # fmt: skip
-    touching, smallest, fromto = 0, np.inf, np.zeros(6)
-    for _ in range(int(0.6 / m.opt.timestep)):
-        log = body.step(float(d.time), d, Command(s, paddle=goal, paddle_weight=100.0))
-        assert not log.status.startswith("no solution")
-        touching += any({c.geom1, c.geom2} & arm and table in (c.geom1, c.geom2) for c in d.contact[: d.ncon])
-        smallest = min(smallest, *(mujoco.mj_geomDistance(m, d, a, table, 1.0, fromto) for a in arm))
-        mujoco.mj_step(m, d)
-    assert d.qpos[p.root_qpos.start + 2] > 0.8  # still standing
-    return touching, smallest
+    return _press(m, p, d, body, Command(s, paddle=goal, paddle_weight=100.0), 0.6, arm, {table}, 0.8)
 
 
 def test_the_qp_keeps_the_arm_off_the_table_where_the_paddle_goal_is_inside_it() -> None:
