@@ -76,11 +76,10 @@ class Blend:
     def done(self, t_s: float) -> bool:
         return t_s >= self.t0_s + self.duration_s
 
-    def apply(self, t_s: float, target: TrackSample, source_sample: TrackSample | None = None) -> TrackSample:
-        """`target` (the new segment's sample at `t_s`) blended from the source; `source_sample` is the
-        source segment's sample at `t_s` where the caller has adjusted it (else it is sampled here)."""
+    def apply(self, t_s: float, target: TrackSample, source_now: TrackSample | None) -> TrackSample:
+        """`target` (the new segment's sample at `t_s`) blended from the source: a held sample, or for a
+        segment `source_now`, its sample at `t_s` as the caller follows it (centre of mass adjusted)."""
         w = float(np.clip((t_s - self.t0_s) / self.duration_s, 0.0, 1.0))
         if isinstance(self.source, TrackSample):
             return blend_sample(self.source, target, w)
-        frm = source_sample if source_sample is not None else self.source.sample(t_s)
-        return blend_sample(frm, target, w, moving=True)
+        return blend_sample(source_now, target, w, moving=True)
