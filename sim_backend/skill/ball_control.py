@@ -30,6 +30,10 @@ class BallControlLimits:
     max_aim_yaw_rad: float = 0.35
     height_weight: float = 4.0  # cost of a metre of contact-height mismatch against a metre of shift
     min_hit_height_m: float = 0.80
+    # No contact planned closer than this before the ball's next bounce: a contact at the end of the window
+    # (the ball falling past 0.80 m, ~10 ms above the table) played a few ms late is a double bounce
+    # (humanoid rallies, seed 11: 3 of 4 serve returns lost so, 3-15 ms after the bounce).
+    bounce_margin_s: float = 0.05
     max_late_s: float = 0.3
     max_serve_move_m: float = 0.3
     footwork_min_m: float = 0.15  # side steps for strokes that start further than this to the side
@@ -189,12 +193,13 @@ class BallControl:
         `bounced`: that bounce has happened. A serve bounces on the server's court first: the states
         follow the first bounce on this player's court.
         """
+        margin = self.config.bounce_margin_s
         if bounced:
             pred = predict(ball, self.physics, duration_s=1.5, max_bounces=1)
             after = (
                 pred.states
                 if not pred.bounces
-                else [s for s in pred.states if s.t_s < pred.bounces[0].state.t_s]
+                else [s for s in pred.states if s.t_s < pred.bounces[0].state.t_s - margin]
             )
         else:
             pred = predict(ball, self.physics, duration_s=2.5, max_bounces=2)
@@ -206,7 +211,7 @@ class BallControl:
                 b.vel, b.spin, self.physics.table_restitution, self.physics.table_friction
             )
             post = predict(BallState(b.t_s, b.pos, vel, spin), self.physics, duration_s=1.2, max_bounces=1)
-            after = [s for s in post.states if not post.bounces or s.t_s < post.bounces[0].state.t_s]
+            after = [s for s in post.states if not post.bounces or s.t_s < post.bounces[0].state.t_s - margin]
         return [s for s in after if s.pos[2] >= self.config.min_hit_height_m]
 
     def choose(

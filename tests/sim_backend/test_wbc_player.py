@@ -295,3 +295,26 @@ def test_a_stroke_planned_in_a_follow_through_crossfades_from_it(library) -> Non
         for st in ss:
             assert np.all(np.abs(player.track(st).qvel[:, 6:]) * 1.2 <= limits + 1e-9)
     assert np.all(limits >= 5.0)
+
+
+def test_no_contact_is_planned_in_the_last_50_ms_before_the_balls_next_bounce(library) -> None:
+    """A ball at rest 0.44 m above the table's surface (its centre 1.20 m up, 0.42 m above where it
+    touches, after its bounce on this side): in vacuum it lands after sqrt(2 0.42 / g) = 0.2926 s, drag
+    only delays that (by a few ms at these speeds). Without the margin the last strikable state is where
+    it falls past 0.80 m (0.2856 s in vacuum); with it none is later than the bounce less 0.05 s."""
+    from sim_backend.ballistics.flight import BallState
+    from sim_backend.skill.ball_control import BallControl, BallControlLimits
+
+    ball = BallState(0.0, (-1.0, 0.0, 1.20), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    t_vacuum = math.sqrt(2 * (1.20 - 0.02 - 0.76) / 9.81)
+    last = {}
+    for margin in (0.0, 0.05):
+        control = BallControl(library, BallPhysics(), BallControlLimits(bounce_margin_s=margin))
+        states = control.strikable(ball, 0, True)
+        assert states and all(s.pos[2] >= 0.80 for s in states)
+        last[margin] = states[-1].t_s
+    fall_080 = math.sqrt(2 * (1.20 - 0.80) / 9.81)  # 0.2856 s in vacuum
+    # The predicted states are 0.01 s apart: each bound within one of them.
+    assert fall_080 - 0.01 <= last[0.0] <= fall_080 + 0.01
+    assert t_vacuum - 0.05 - 0.01 <= last[0.05] <= t_vacuum - 0.05 + 0.01
+    assert last[0.0] - last[0.05] >= 0.03
