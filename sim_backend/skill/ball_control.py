@@ -32,7 +32,7 @@ class BallControlLimits:
     min_hit_height_m: float = 0.80
     # No contact planned closer than this before the ball's next bounce: a contact at the end of the window
     # (the ball falling past 0.80 m, ~10 ms above the table) played a few ms late is a double bounce
-    # (humanoid rallies, seed 11: 3 of 4 serve returns lost so, 3-15 ms after the bounce).
+    # (humanoid rallies, seed 11: 3 of the first 4 points lost so, the paddle 3-15 ms after the bounce).
     bounce_margin_s: float = 0.05
     max_late_s: float = 0.3
     max_serve_move_m: float = 0.3

@@ -90,7 +90,7 @@ class BodyController:
         root_rot = quat_to_mat(s.qpos[3:7])
         tasks = [
             T.paddle_task(qp, data, cmd.paddle or T.paddle_goal_of(s), cmd.paddle_weight, w.paddle_gains),
-            T.com_task(qp, data, *com, w.com, w.com_gains),
+            T.com_task(qp, data, *com, w.com, w.com_gains, w.com_height_scale, w.com_band_m),
             T.angular_momentum_task(qp, data, w.angular_momentum, w.momentum_damping_per_s),
             T.pelvis_task(qp, data, root_rot, root_rot @ s.qvel[3:6], w.pelvis, w.pelvis_gains),
             T.posture_task(qp, data, s.qpos[7:], s.qvel[6:], s.qacc[6:], w.posture, w.posture_gains),

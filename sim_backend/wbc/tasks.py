@@ -30,6 +30,14 @@ class TaskWeights:
     contact_after_s: float = 0.05
     swing_foot: float = 100.0
     com: float = 100.0
+    # The CoM's height row at this scale of the others (its weight x scale^2) while the CoM is within
+    # `com_band_m` of its plan's height, full again beyond 2 x `com_band_m` (a ramp between): the plan's
+    # height is the clip's, which the body's own posture (an arm lower than the clip's) often cannot reach;
+    # held at full weight the stance knees locked straight and the QP then raised the arms to lift the CoM.
+    # Outside the band the body sank in a push's crouch or rose onto its toes (docs/wbc.md, "The CoM's
+    # height").
+    com_height_scale: float = 0.03
+    com_band_m: float = 0.02
     angular_momentum: float = 2e-4
     pelvis: float = 0.1
     posture: float = 0.1
@@ -91,12 +99,19 @@ def foot_task(qp: InverseDynamicsQP, data: mujoco.MjData, foot: int, pos, rot, v
 
 
 def com_task(qp: InverseDynamicsQP, data: mujoco.MjData, com, com_vel, com_acc, weight: float,
-             gains: Gains) -> Task:  # fmt: skip
-    """Through the contact forces: sum f = m (a* + g), a* = a_ff + kp (c* - c) + kd (v* - v)."""
+             gains: Gains, height_scale: float = 1.0, band_m: float = 0.02) -> Task:  # fmt: skip
+    """Through the contact forces: sum f = m (a* + g), a* = a_ff + kp (c* - c) + kd (v* - v); the height row
+    scaled by `height_scale` while the CoM is within `band_m` of `com`'s height, full again at 2 x `band_m`."""
     c, v = qp.com(data)
     a_des = com_acc + gains.kp * (com - c) + gains.kd * (com_vel - v)
     a = np.hstack([np.zeros((3, qp.nv)), qp.force_sum])
-    return Task("com", a, qp.mass * (a_des + np.array([0.0, 0.0, GRAVITY_MPS2])), weight)
+    b = qp.mass * (a_des + np.array([0.0, 0.0, GRAVITY_MPS2]))
+    if height_scale != 1.0:
+        off = abs(float(com[2] - c[2]))
+        k = height_scale + (1.0 - height_scale) * float(np.clip(off / band_m - 1.0, 0.0, 1.0))
+        a[2] *= k
+        b[2] *= k
+    return Task("com", a, b, weight)
 
 
 def angular_momentum_task(qp: InverseDynamicsQP, data: mujoco.MjData, weight: float, damping: float) -> Task:

@@ -161,3 +161,29 @@ def test_rotation_vector_recovers_axis_and_angle_of_rodrigues_rotations() -> Non
     assert np.allclose(rotation_vector(np.eye(3)), 0.0)
     half_turn = np.diag([1.0, -1.0, -1.0])  # pi about x: the axis from the symmetric part
     assert np.allclose(np.abs(rotation_vector(half_turn)), [np.pi, 0.0, 0.0])
+
+
+def test_the_com_height_row_is_light_unless_the_body_leaves_its_plans_height() -> None:
+    """The CoM task's height row at `height_scale` of the others while the CoM is within `band_m` of its
+    plan's height, ramped to full between `band_m` and 2 x `band_m` off it, above or below; the horizontal
+    rows never change."""
+    from sim_backend.wbc import tasks as T
+
+    m, p, d, body, _ = _standing()
+    mujoco.mj_forward(m, d)
+    qp = body.qp
+    qp.begin(d)
+    c, _ = qp.com(d)
+    gains, zero = T.Gains(100.0, 20.0), np.zeros(3)
+    cases = ((0.0, 0.1), (0.02, 0.1), (-0.02, 0.1), (0.03, 0.1 + 0.9 * 0.5), (-0.03, 0.55), (0.05, 1.0),
+             (-0.2, 1.0))  # fmt: skip
+    for up, k in cases:
+        plan = c + [0.01, -0.02, up]  # the plan's height `up` m above the CoM
+        full = T.com_task(qp, d, plan, zero, zero, 100.0, gains)
+        light = T.com_task(qp, d, plan, zero, zero, 100.0, gains, height_scale=0.1, band_m=0.02)
+        assert np.allclose(light.a[0:2], full.a[0:2]) and np.allclose(light.b[0:2], full.b[0:2])
+        assert np.allclose(light.a[2], k * full.a[2]) and np.isclose(light.b[2], k * full.b[2])
+    # The full row itself: total vertical force = m (g + kp dz - kd vz), kp = 100, kd = 20.
+    full = T.com_task(qp, d, c + [0.0, 0.0, 0.06], zero, zero, 100.0, gains)
+    v = qp.com(d)[1]
+    assert np.isclose(full.b[2], qp.mass * (9.81 + 100.0 * 0.06 - 20.0 * v[2]), rtol=1e-3)
