@@ -84,7 +84,11 @@ class WbcPlayerConfig:
     max_face_turn_deg: float = 40.0
     face_tolerance_m: float = 0.15  # an aimed face landing this close to the target counts as on target
     face_turn_cost_m_per_rad: float = 1.0  # landing miss traded for the face's turn from the clip's
-    face_turn_limit_deg: float = 50.0  # no aimed face turns further from the clip's (else the clip's face)
+    # No aimed face turns further from the clip's (else the clip's face). 50 before the joint-speed bounds and
+    # the light CoM height; since, on the report's 300 + 150 balls (seed 0): 50 -> 251 + 70 returned, 0 + 1
+    # falls; 65 -> 253 + 77, 0 + 1; 80 -> 243 + 83, 7 + 2 (the hard balls' fast topspin wants the turn, the
+    # training balls fall over it).
+    face_turn_limit_deg: float = 65.0
     # A new stroke planned while the last one still plays crossfades from it (its motion carries on as it
     # fades) instead of from its pose held still, which stopped a follow-through's swing in one step.
     crossfade: bool = True

@@ -257,14 +257,14 @@ def _play_one_ball(player_config: dict, shot_index: int, skill: str, target=(0.8
 
 def test_a_fast_topspin_ball_no_swing_can_land_is_blocked_back_onto_the_far_half() -> None:
     """A ball met rising (6.2 m/s toward the player, 1 m/s up, 74 rad/s of topspin) by a backhand drive
-    swinging 7.2 m/s at 37 degrees up: no face within 50 degrees of the clip's, at any pace and for none
-    of the chooser's next strokes, keeps it on the table (without blocks the player gives up aiming it).
+    swinging 7.2 m/s at 37 degrees up: no face within 50 degrees of the clip's (the limit set here), at any
+    pace and for none of the chooser's next strokes, keeps it on the table (without blocks the player gives up aiming it).
     A block (the paddle path in the contact window shrunk to 0.3 of the clip's about the contact point,
     the ball's own speed carrying it back) returns it: judged by the drill's rules (its bounce on the
     far half), not by the face search's estimate."""
-    segment, rec, _ = _play_one_ball({"block_scale": 1.0}, 24, "backhand_drive")
+    segment, rec, _ = _play_one_ball({"block_scale": 1.0, "face_turn_limit_deg": 50.0}, 24, "backhand_drive")
     assert rec.planned and not math.isfinite(segment.aim_miss_m)  # no swing lands it
-    segment, rec, player = _play_one_ball({}, 24, "backhand_drive")
+    segment, rec, player = _play_one_ball({"face_turn_limit_deg": 50.0}, 24, "backhand_drive")
     assert segment.swing_scale == pytest.approx(0.3) and math.isfinite(segment.aim_miss_m)
     assert rec.hit and not rec.fell and rec.outcome == "returned"
     assert any(e.endswith("; blocked") for e in player.events)
