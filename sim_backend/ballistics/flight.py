@@ -84,6 +84,10 @@ def step(aero: Aero, p: Vec, v: Vec, w: Vec, dt: float) -> tuple[Vec, Vec, Vec]:
     return p2, v2, w2
 
 
+def _floats(v) -> Vec:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
 def table_rebound(v: Vec, w: Vec, restitution: float, friction: float) -> tuple[Vec, Vec]:
     """Velocity and spin after a bounce on the table top (normal +z): Nakashima's sliding/rolling model."""
     r = BALL.radius_m
@@ -125,7 +129,8 @@ def predict(
 ) -> Prediction:
     """Fly the ball forward, bouncing on the table, until duration, the floor, or max_bounces bounces."""
     aero = aero or Aero.from_physics(physics)
-    p, v, w, t = start.pos, start.vel, start.spin, start.t_s
+    # Python floats: callers often pass numpy scalars, whose arithmetic is several times slower.
+    p, v, w, t = _floats(start.pos), _floats(start.vel), _floats(start.spin), float(start.t_s)
     states = [start]
     bounces: list[Bounce] = []
     clearance = None
@@ -158,24 +163,52 @@ def landing(
     start: BallState, physics: BallPhysics = BallPhysics(), aero: Aero | None = None
 ) -> tuple[BallState | None, float]:
     """Where and when the ball first comes down to table height (on the table or not; None if never),
-    and its clearance over the net on the way (ball bottom above the net top; -inf if it never crosses)."""
+    and its clearance over the net on the way (ball bottom above the net top; -inf if it never crosses).
+
+    The same midpoint steps as `step` (8 ms: within 1.5 mm of a 0.5 ms integration, measured), written
+    out on scalars: the planners' face searches call this some 500 times per stroke planned, and the
+    function calls and tuples of `step` and `_deriv`, on numpy scalars, were most of its time."""
     aero = aero or Aero.from_physics(physics)
-    p, v, w, t = start.pos, start.vel, start.spin, start.t_s
+    drag, stokes, lift = aero.drag_per_m, aero.stokes_per_s, aero.lift_per_m
+    decay, visc = aero.spin_decay, aero.spin_visc_per_s
+    px, py, pz = _floats(start.pos)  # numpy scalars' arithmetic is several times slower than floats'
+    vx, vy, vz = _floats(start.vel)
+    wx, wy, wz = _floats(start.spin)
+    t = float(start.t_s)
     clearance = -math.inf
-    dt = 0.008  # RK2 at 8 ms lands within 1.5 mm of a 0.5 ms integration (measured)
+    dt = 0.008
+    h = 0.5 * dt
+    r, net_top = BALL.radius_m, TABLE.surface_z_m + NET.height_m
+    g = GRAVITY_MPS2
     for _ in range(500):
-        p2, v2, w2 = step(aero, p, v, w, dt)
-        if p[0] * p2[0] <= 0.0 and p[0] != p2[0]:
-            f = p[0] / (p[0] - p2[0])
-            clearance = p[2] + f * (p2[2] - p[2]) - BALL.radius_m - (TABLE.surface_z_m + NET.height_m)
-        if p2[2] < CONTACT_Z_M <= p[2] and v2[2] < 0:
-            f = (p[2] - CONTACT_Z_M) / (p[2] - p2[2])
+        # _deriv at (v, w)
+        k = drag * math.sqrt(vx * vx + vy * vy + vz * vz) + stokes
+        kw = decay * math.sqrt(wx * wx + wy * wy + wz * wz) + visc
+        ax = -k * vx + lift * (wy * vz - wz * vy)
+        ay = -k * vy + lift * (wz * vx - wx * vz)
+        az = -g - k * vz + lift * (wx * vy - wy * vx)
+        # the midpoint
+        mx, my, mz = vx + h * ax, vy + h * ay, vz + h * az
+        nx, ny, nz = wx + h * (-kw * wx), wy + h * (-kw * wy), wz + h * (-kw * wz)
+        k = drag * math.sqrt(mx * mx + my * my + mz * mz) + stokes
+        kw = decay * math.sqrt(nx * nx + ny * ny + nz * nz) + visc
+        ax = -k * mx + lift * (ny * mz - nz * my)
+        ay = -k * my + lift * (nz * mx - nx * mz)
+        az = -g - k * mz + lift * (nx * my - ny * mx)
+        qx, qy, qz = px + dt * mx, py + dt * my, pz + dt * mz
+        ux, uy, uz = vx + dt * ax, vy + dt * ay, vz + dt * az
+        wx, wy, wz = wx + dt * (-kw * nx), wy + dt * (-kw * ny), wz + dt * (-kw * nz)
+        if px * qx <= 0.0 and px != qx:
+            f = px / (px - qx)
+            clearance = pz + f * (qz - pz) - r - net_top
+        if qz < CONTACT_Z_M <= pz and uz < 0:
+            f = (pz - CONTACT_Z_M) / (pz - qz)
             state = BallState(
                 t + f * dt,
-                (p[0] + f * (p2[0] - p[0]), p[1] + f * (p2[1] - p[1]), CONTACT_Z_M),
-                (v[0] + f * (v2[0] - v[0]), v[1] + f * (v2[1] - v[1]), v[2] + f * (v2[2] - v[2])),
-                w2,
+                (px + f * (qx - px), py + f * (qy - py), CONTACT_Z_M),
+                (vx + f * (ux - vx), vy + f * (uy - vy), vz + f * (uz - vz)),
+                (wx, wy, wz),
             )
             return state, clearance
-        p, v, w, t = p2, v2, w2, t + dt
+        px, py, pz, vx, vy, vz, t = qx, qy, qz, ux, uy, uz, t + dt
     return None, clearance

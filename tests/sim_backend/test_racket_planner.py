@@ -332,3 +332,37 @@ def test_topspin_dips_and_backspin_floats() -> None:
     )
     # Drag slows the ball (and with it the Magnus force) by 5-20 % over 0.1 s.
     assert big.sum() > 50 and 0.75 < ratio.min() and ratio.max() < 1.02
+
+
+def test_landing_is_the_flight_models_midpoint_steps_down_to_table_height() -> None:
+    """`landing` (written out on scalars for speed) against the model's own `step`, 8 ms at a time, the
+    crossing of the net plane and of table height interpolated on the step: the same numbers."""
+    from sim_backend.ballistics.flight import CONTACT_Z_M, Aero, landing, step
+    from sim_backend.world.dimensions import NET
+
+    aero = Aero.from_physics(BallPhysics())
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        start = BallState(
+            float(rng.uniform(0, 1)),
+            tuple(rng.uniform((-1.6, -0.8, 0.8), (-0.5, 0.8, 1.3))),
+            tuple(rng.uniform((1, -3, -4), (25, 3, 5))),
+            tuple(rng.uniform((-400, -400, -200), (400, 400, 200))),
+        )
+        p, v, w, t, clear, want = start.pos, start.vel, start.spin, start.t_s, -math.inf, None
+        for _ in range(500):
+            p2, v2, w2 = step(aero, p, v, w, 0.008)
+            if p[0] * p2[0] <= 0 < abs(p[0] - p2[0]):
+                f = p[0] / (p[0] - p2[0])
+                clear = p[2] + f * (p2[2] - p[2]) - BALL.radius_m - (TABLE.surface_z_m + NET.height_m)
+            if p2[2] < CONTACT_Z_M <= p[2] and v2[2] < 0:
+                f = (p[2] - CONTACT_Z_M) / (p[2] - p2[2])
+                want = (t + f * 0.008, [p[i] + f * (p2[i] - p[i]) for i in (0, 1)], w2)
+                break
+            p, v, w, t = p2, v2, w2, t + 0.008
+        got, clearance = landing(start, aero=aero)
+        assert want is not None and got is not None
+        assert got.t_s == pytest.approx(want[0], abs=1e-12)
+        assert list(got.pos[:2]) == pytest.approx(want[1], abs=1e-12)
+        assert got.pos[2] == CONTACT_Z_M and list(got.spin) == pytest.approx(list(want[2]), abs=1e-9)
+        assert clearance == pytest.approx(clear, abs=1e-12)
