@@ -5,7 +5,7 @@ variation, contact time, where on the floor the clip goes so that its paddle mee
 yaw); the racket planner picks the face that sends the ball to the target with that stroke's swing
 (`RacketPlanner.face_for_swing`); the footstep layer (sim_backend.wbc.stance) steps toward the stroke's
 stance, landed 0.3 s before the contact, with the balance plan (sim_backend.wbc.balance) carrying the
-centre of mass over the steps. The body follows the clip's posture where its feet are; from 0.3 s before
+centre of mass over the steps. The body follows the clip's posture where its feet are; from 0.5 s before
 the contact the paddle task aims at the planner's point, face and the clip's swing. After the stroke
 the player goes back to its ready stance at home. Every body step is one QP (sim_backend.wbc.body).
 
@@ -67,7 +67,13 @@ class WbcPlayerConfig:
     # authored: the push clips' thighs are inside the table's edge there.
     max_forward_shift_m: tuple[tuple[str, float], ...] = (("forehand_push", -0.1), ("backhand_push", -0.1))
     com_drop_per_m: float = 0.5  # lower the CoM this much per metre of extra front-back stagger
-    weights: T.TaskWeights = T.TaskWeights()
+    # The contact window (the paddle task at its contact weight, the goal carried onto the planned contact)
+    # opens 0.5 s before the contact, not the tasks' 0.3: the strokes that met the ball more than 5 cm off
+    # were still 16 cm from their goal 0.15 s before it (the good 7.8 cm; docs/wbc.md, "Where the paddle is
+    # lost"). Drill, 300 balls of seeds 0 and 1 and 150 hard balls (seed 0): 0.3 s 252 + 245 returned, 1 + 0
+    # falls, hard 77 / 2 falls; 0.5 s 257 + 246, 1 + 3 falls, hard 90 / 1; 0.4 s 248 / 2 and 0.6 s 253 / 2
+    # (seed 0). Humanoid rallies (hits after the serve, seeds 11 and 12): 6.9 and 4.1 -> 7.4 and 8.1.
+    weights: T.TaskWeights = T.TaskWeights(contact_before_s=0.5)
     feasible: bool = True  # play the feasible library's strokes (presets/motions_feasible) where it has them
     # Each stroke is played at the fastest of these paces whose aimed face lands on target within
     # `max_face_turn_deg` of the clip's own face at the contact (else at the one with the least miss plus

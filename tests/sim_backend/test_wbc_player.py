@@ -318,3 +318,45 @@ def test_no_contact_is_planned_in_the_last_50_ms_before_the_balls_next_bounce(li
     assert fall_080 - 0.01 <= last[0.0] <= fall_080 + 0.01
     assert t_vacuum - 0.05 - 0.01 <= last[0.05] <= t_vacuum - 0.05 + 0.01
     assert last[0.0] - last[0.05] >= 0.03
+
+
+def _recorded_window(shot_index: int, skill: str):
+    """Play one ball (see `_play_one_ball`) recording, at every body step, the time, which feet were planted,
+    the paddle task's weight, its goal and the clip's own paddle and stance offset: (steps, segment, player)."""
+    from sim_backend.wbc.body import BodyController
+
+    seen, real = [], BodyController.step
+
+    def step(self, t_s, data, cmd):
+        seen.append((t_s, cmd.planted, cmd.paddle_weight, None if cmd.paddle is None else cmd.paddle.pos.copy(),
+                     cmd.sample.paddle_pos.copy()))  # fmt: skip
+        return real(self, t_s, data, cmd)
+
+    BodyController.step = step
+    try:
+        segment, rec, player = _play_one_ball({}, shot_index, skill)
+    finally:
+        BodyController.step = real
+    return seen, segment, player
+
+
+def test_the_contact_window_opens_half_a_second_before_the_contact() -> None:
+    """The paddle task carries its contact weight from 0.5 s before the planned contact to 0.05 s after it, and
+    its goal reaches the planned contact point 0.15 s after the window opens (the aim's ramp), not before."""
+    cfg = WbcPlayerConfig()
+    assert cfg.weights.contact_before_s == 0.5
+    # Launcher ball 0 (seed 0), a backhand push planned 0.8 s before its contact.
+    seen, seg, _ = _recorded_window(0, "backhand_push")
+    window = [s for s in seen if s[2] == cfg.weights.paddle_contact]
+    assert window and seg.t_contact_s - 0.5 > seen[0][0] + 0.2
+    assert window[0][0] == pytest.approx(seg.t_contact_s - 0.5, abs=1.5 / 240)
+    assert window[-1][0] == pytest.approx(seg.t_contact_s + cfg.weights.contact_after_s, abs=1.5 / 240)
+    assert all(seg.t_contact_s - 0.5 - 1e-9 <= s[0] for s in window)
+    stance = np.array([seg.com_offset[0], seg.com_offset[1], 0.0])
+    # At the window's first step the goal is the clip's paddle where the feet put it; from 0.15 s on, the
+    # clip's paddle moved by the aim (its path carried onto the planned contact).
+    assert np.linalg.norm(window[0][3] - (window[0][4] + stance)) < 0.005
+    late = [s for s in window if s[0] >= seg.t_contact_s - 0.35 + 1e-9]
+    assert all(
+        np.linalg.norm(s[3] - (s[4] + seg.paddle_shift)) < 1e-6 for s in late if s[0] <= seg.t_contact_s
+    )
