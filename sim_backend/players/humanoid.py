@@ -38,22 +38,22 @@ class BodyGroup:
         self.model = self.world.model
         self.data = mujoco.MjData(self.model)
         mujoco.mj_resetDataKeyframe(self.model, self.data, self.model.key(READY_KEY).id)
-        mujoco.mj_forward(self.model, self.data)
+        mujoco.mj_forward(self.model, self.data)  # the position and velocity stages `step` relies on
         self.dt_s = float(self.model.opt.timestep)
         self.index_of_side = {side: i for i, side in enumerate(sides)}
         self.diverged = False
 
     def step(self) -> None:
-        mujoco.mj_step(self.model, self.data)
+        """One body step with the controls written: mj_step2 from the position and velocity stages the
+        last step (or the reset) left, then mj_step1 at the new state. So the controllers, the paddle
+        sensors and the next step all read the new state from one pass of the model (the same result as
+        mj_step, which would compute those stages again)."""
+        mujoco.mj_step2(self.model, self.data)
         if not (np.all(np.isfinite(self.data.qpos)) and np.all(np.isfinite(self.data.qvel))):
             self.diverged = True
         elif np.max(np.abs(self.data.qvel)) > MAX_BODY_SPEED:
             self.diverged = True  # on its way to NaN (a body crushed between the table and the floor)
-        # The paddle sensors of the new state (mj_step leaves them describing the previous one).
-        mujoco.mj_fwdPosition(self.model, self.data)
-        mujoco.mj_sensorPos(self.model, self.data)
-        mujoco.mj_fwdVelocity(self.model, self.data)
-        mujoco.mj_sensorVel(self.model, self.data)
+        mujoco.mj_step1(self.model, self.data)
 
     def fallen(self) -> list[int]:
         """The sides whose humanoid has fallen (pelvis below FALL_PELVIS_Z_M)."""

@@ -13,7 +13,6 @@ import numpy as np
 from sim_backend.wbc import tasks as T
 from sim_backend.wbc.qp import InverseDynamicsQP, QPConfig, Solution
 from sim_backend.wbc.track import TrackSample
-from sim_backend.world.ball_world import quat_to_mat
 from sim_backend.world.body_world import PlayerIndex
 from sim_backend.world.humanoid import joint_gains
 
@@ -55,7 +54,9 @@ class BodyController:
     """Torques for one player of a body world on motor actuators, one QP per body step."""
 
     def __init__(self, model: mujoco.MjModel, player: PlayerIndex, weights: T.TaskWeights = T.TaskWeights(),
-                 qp: QPConfig = QPConfig()) -> None:  # fmt: skip
+                 qp: QPConfig = QPConfig(), forward: bool = True) -> None:  # fmt: skip
+        """`forward`: run mj_forward at each step; False where the caller leaves the position and velocity
+        stages current (BodyGroup.step's mj_step1), which saves one pass of the model per body step."""
         if (
             model.actuator_gaintype[player.actuator_ids[0]] != mujoco.mjtGain.mjGAIN_FIXED
             or model.actuator_biastype[player.actuator_ids[0]] != mujoco.mjtBias.mjBIAS_NONE
@@ -66,6 +67,8 @@ class BodyController:
         self.model = model
         self.p = player
         self.w = weights
+        self.forward = forward
+        self._root_rot = np.zeros(9)
         self.qp = InverseDynamicsQP(model, player, qp)
         self.failures = 0
         self.last: StepLog | None = None
@@ -75,7 +78,7 @@ class BodyController:
         self.hold_kd = np.array([g.kv_nms_per_rad for g in gains])
 
     def step(self, t_s: float, data: mujoco.MjData, cmd: Command) -> StepLog:
-        """Solve this step's QP from the current state (mj_forward is called here) and write the torques."""
+        """Solve this step's QP from the current state (mj_forward first, with `forward`) and write the torques."""
         qp, w = self.qp, self.w
         if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
             # A diverged state (the match voids the point): no QP on NaN (the solver would not return).
@@ -83,11 +86,13 @@ class BodyController:
             self.failures += 1
             self.last = StepLog(t_s, "no solution (the state is not finite)", self.qp.empty())
             return self.last
-        mujoco.mj_forward(self.model, data)
+        if self.forward:
+            mujoco.mj_forward(self.model, data)
         qp.begin(data)
         s = cmd.sample
         com = cmd.com_plan(*qp.com(data)) if cmd.com_plan else (cmd.com or (s.com, s.com_vel, s.com_acc))
-        root_rot = quat_to_mat(s.qpos[3:7])
+        mujoco.mju_quat2Mat(self._root_rot, s.qpos[3:7])
+        root_rot = self._root_rot.reshape(3, 3)
         tasks = [
             T.paddle_task(qp, data, cmd.paddle or T.paddle_goal_of(s), cmd.paddle_weight, w.paddle_gains),
             T.com_task(qp, data, *com, w.com, w.com_gains, w.com_height_scale, w.com_band_m),

@@ -16,7 +16,7 @@ from sim_backend.skill.ball_control import BallControl, StrokeChoice, choose_ski
 from sim_backend.skill.catalog import check_skill
 from sim_backend.skill.reference import Placement, rot_z
 from sim_backend.wbc.footsteps import StepTiming
-from sim_backend.wbc.stance import reach_steps
+from sim_backend.wbc.stance import reach_ends
 
 
 @dataclass(frozen=True)
@@ -51,8 +51,10 @@ class StanceChooser:
         """Each stroke variation at its best ball instant, cheapest first."""
         k, limits = self.costs, self.control.config
         rot = rot_z(facing_yaw)
-        best: dict[int, StanceChoice] = {}
         body = np.array([body_xy[0], body_xy[1], 0.0])
+        feet_now = np.asarray(feet_now, float)
+        # Every (ball instant, variation) pair the clip can still start for, then their stances at once.
+        pairs, goals, t_done, lateness, heights = [], [], [], [], []
         for s in states[:: k.state_stride]:
             b = np.asarray(s.pos, float)
             sk = skill or choose_skill(rot.T @ (b - body), lateral_sign)
@@ -62,15 +64,33 @@ class StanceChooser:
                     continue
                 c = rot @ stroke.contact_pos
                 shift = np.array([b[0] - c[0], b[1] - c[1], 0.0])
-                goal = self.feet0[id(stroke)] @ rot.T + shift
-                _, end = reach_steps(feet_now, goal, t_free_s, s.t_s - self.before, facing_yaw, self.timing)
-                residual = float(np.max(np.linalg.norm((end - goal)[:, 0:2], axis=1)))
-                travel = float(np.sum(np.linalg.norm((end - feet_now)[:, 0:2], axis=1)))
-                cost = (k.residual * residual + k.travel * travel + k.height * abs(b[2] - c[2])
-                        + k.late * max(-lead, 0.0))  # fmt: skip
-                if id(stroke) not in best or cost < best[id(stroke)].cost:
-                    choice = StrokeChoice(sk, stroke, s.t_s, s, facing_yaw, shift, None)
-                    best[id(stroke)] = StanceChoice(choice, residual, cost)
+                pairs.append((sk, stroke, s, shift))
+                goals.append(self.feet0[id(stroke)] @ rot.T + shift)
+                t_done.append(s.t_s - self.before)
+                lateness.append(max(-lead, 0.0))
+                heights.append(abs(b[2] - c[2]))
+        if not pairs:
+            return []
+        goals = np.array(goals)
+        end = reach_ends(feet_now, goals, t_free_s, np.array(t_done), facing_yaw, self.timing)
+        miss = end - goals[:, :, 0:2]
+        residual = np.sqrt(np.sum(miss * miss, axis=2)).max(axis=1)
+        walk = end - feet_now[:, 0:2]
+        travel = np.sqrt(np.sum(walk * walk, axis=2)).sum(axis=1)
+        cost = (
+            k.residual * residual
+            + k.travel * travel
+            + k.height * np.array(heights)
+            + k.late * np.array(lateness)
+        )
+        best: dict[int, StanceChoice] = {}
+        for i in np.argsort(
+            cost, kind="stable"
+        ).tolist():  # each variation at its cheapest instant (the first)
+            sk, stroke, s, shift = pairs[i]
+            if id(stroke) not in best:
+                best[id(stroke)] = StanceChoice(StrokeChoice(sk, stroke, s.t_s, s, facing_yaw, shift, None),
+                                                float(residual[i]), float(cost[i]))  # fmt: skip
         return sorted(best.values(), key=lambda c: c.cost)
 
     def _best(self, *args) -> StanceChoice | None:

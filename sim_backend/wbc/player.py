@@ -121,7 +121,7 @@ class WholeBodyPlayer:
         self.control = BallControl(self.library, physics, config.limits)
         self.planner = self.control.planner
         self.lateral_sign = -1.0 if library.config.handedness == "left" else 1.0
-        self.body = BodyController(model, player, config.weights)
+        self.body = BodyController(model, player, config.weights, forward=False)
         self.kin = ClipKinematics(library.config)
         self._tracks: dict[tuple[int, float], ClipTrack] = {}
         self.ready = self.track(self.library.ready)
@@ -347,7 +347,8 @@ class WholeBodyPlayer:
         seg.aim_miss_m = miss
 
     def act(self, t_s: float, data: mujoco.MjData, paddle=None) -> StepLog:
-        """One body step: this instant's command to the QP; torques written to the motors."""
+        """One body step: this instant's command to the QP; torques written to the motors. `data`'s position
+        and velocity stages must be current (as mj_forward, or mj_step1 in BodyGroup.step, leave them)."""
         self._data, self._t = data, t_s
         if data.qpos[self.p.root_qpos.start + 2] < FALL_PELVIS_Z_M:
             # Fallen (the match voids the point): limp, no QP on a body lying on the floor or the table.

@@ -25,8 +25,8 @@ import numpy as np
 
 from sim_backend.wbc.self_contact import (
     SelfContactConfig,
+    axis_gap,
     box_bound,
-    gap,
     limb_pairs,
     obstacle_gap,
     obstacle_pairs,
@@ -70,12 +70,14 @@ class QPConfig:
 
 @dataclass
 class Task:
-    """A cost w * |A x - b|^2 on x = (qacc, beta)."""
+    """A cost w * |A x[col : col + A's width] - b|^2 on x = (qacc, beta): most tasks touch only the
+    accelerations (col 0, 37 wide) or only the contact forces (col 37), and the QP adds only that block."""
 
     name: str
     a: np.ndarray
     b: np.ndarray
     weight: float
+    col: int = 0
 
 
 @dataclass
@@ -100,9 +102,14 @@ def skew(v: np.ndarray) -> np.ndarray:
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """(k, 2) the convex hull of 2-D points, counter-clockwise (Andrew's monotone chain)."""
-    pts = sorted(map(tuple, np.asarray(points, float)))
+    return np.array(_hull(np.asarray(points, float).tolist()))
+
+
+def _hull(points: list) -> list[tuple[float, float]]:
+    """`convex_hull` on Python floats (it runs every body step on 8 points)."""
+    pts = sorted(map(tuple, points))
     if len(pts) <= 2:
-        return np.array(pts)
+        return pts
 
     def half(seq):
         out: list[tuple[float, float]] = []
@@ -116,18 +123,20 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
         return out
 
     lower, upper = half(pts), half(reversed(pts))
-    return np.array(lower[:-1] + upper[:-1])
+    return lower[:-1] + upper[:-1]
 
 
-def polygon_halfplanes(hull: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+def polygon_halfplanes(hull, margin: float) -> tuple[np.ndarray, np.ndarray]:
     """(k, 2), (k,): n_i . p <= d_i for points `margin` inside the counter-clockwise polygon `hull`."""
+    pts = hull.tolist() if isinstance(hull, np.ndarray) else hull
     normals, offsets = [], []
-    for i in range(len(hull)):
-        a, b = hull[i], hull[(i + 1) % len(hull)]
-        edge = b - a
-        n = np.array([edge[1], -edge[0]]) / max(np.linalg.norm(edge), 1e-12)  # outward for CCW
-        normals.append(n)
-        offsets.append(float(n @ a) - margin)
+    for i in range(len(pts)):
+        (ax, ay), (bx, by) = pts[i], pts[(i + 1) % len(pts)]
+        ex, ey = bx - ax, by - ay
+        length = max(math.hypot(ex, ey), 1e-12)
+        nx, ny = ey / length, -ex / length  # outward for CCW
+        normals.append((nx, ny))
+        offsets.append(nx * ax + ny * ay - margin)
     return np.array(normals), np.array(offsets)
 
 
@@ -165,9 +174,32 @@ class InverseDynamicsQP:
         self._full_m = np.zeros((model.nv, model.nv))
         self._jp = np.zeros((3, model.nv))
         self._jr = np.zeros((3, model.nv))
+        self._j6 = np.zeros((6, model.nv))  # rows 0:3 and 3:6 are each contiguous for mj_jac
+        self._fromto = np.zeros(6)
+        self._geom_body = model.geom_bodyid.tolist()
         # beta -> the 8 corner forces (24, 32), and -> their sum (3, 32): the same every step.
         self.e_block = np.kron(np.eye(8), self.edges)
         self.force_sum = np.tile(self.edges, (1, 8))
+        # (3, 12): row j is skew(unit_j) @ edges, flattened: an arm r's moments of the 4 edges are
+        # (r @ edge_moments).reshape(3, 4).
+        self.edge_moments = np.stack([(skew(u) @ self.edges).ravel() for u in np.eye(3)])
+        per_foot = CORNERS_PER_FOOT * EDGES
+        self._force_rows = np.zeros((2, self.n))  # the total normal force under each sole
+        for foot in (0, 1):
+            self._force_rows[foot, self.nv + foot * per_foot : self.nv + (foot + 1) * per_foot] = 1.0
+        # x's bounds by (right, left) planted: qacc free, beta >= 0, and = 0 under a swing foot.
+        self._bounds = {
+            both: (
+                np.concatenate([np.full(self.nv, -BIG), np.zeros(self.nb)]),
+                np.concatenate(
+                    [np.full(self.nv, BIG), np.repeat([BIG if b else 0.0 for b in both], per_foot)]
+                ),
+            )
+            for both in ((True, True), (True, False), (False, True), (False, False))
+        }
+        self._regularisation = np.diag(
+            np.concatenate([np.full(self.nv, config.qacc_reg), np.full(self.nb, config.force_reg)])
+        )
         self.corner_pos = np.zeros((8, 3))
         self.limb_pairs = limb_pairs(model, player.body_ids, player.prefix) if config.self_contact else []
         # Pairs further apart than their shapes' reach plus the activation distance are skipped in one
@@ -189,15 +221,25 @@ class InverseDynamicsQP:
 
     # -- kinematic quantities --------------------------------------------------------------------------
 
-    def jacobians(self, data: mujoco.MjData, point: np.ndarray, body: int, dot: bool = False) -> tuple:
-        """(6, 37) J (linear; angular) of a point fixed to `body`, and with `dot` also Jdot @ qvel (6,)."""
-        mujoco.mj_jac(self.model, data, self._jp, self._jr, point, body)
-        j = np.vstack([self._jp[:, self.dofs], self._jr[:, self.dofs]])
+    def jacobians(self, data: mujoco.MjData, point: np.ndarray, body: int, dot: bool = False,
+                  linear: bool = False) -> tuple:  # fmt: skip
+        """(6, 37) J (linear; angular) of a point fixed to `body`, and with `dot` also Jdot @ qvel (6,);
+        with `linear` only their first 3 rows."""
+        if linear:
+            jp = self._jp
+            mujoco.mj_jac(self.model, data, jp, None, point, body)
+            j = jp[:, self.dofs].copy()
+            if not dot:
+                return j, None
+            mujoco.mj_jacDot(self.model, data, jp, None, point, body)
+            return j, jp[:, self.dofs] @ data.qvel[self.dofs]
+        buf = self._j6
+        mujoco.mj_jac(self.model, data, buf[0:3], buf[3:6], point, body)
+        j = buf[:, self.dofs].copy()
         if not dot:
             return j, None
-        mujoco.mj_jacDot(self.model, data, self._jp, self._jr, point, body)
-        jd = np.vstack([self._jp[:, self.dofs], self._jr[:, self.dofs]])
-        return j, jd @ data.qvel[self.dofs]
+        mujoco.mj_jacDot(self.model, data, buf[0:3], buf[3:6], point, body)
+        return j, buf[:, self.dofs] @ data.qvel[self.dofs]
 
     def corners(self, data: mujoco.MjData, foot: int) -> np.ndarray:
         """(4, 3) the contact corners of a sole (0: right, 1: left), world frame."""
@@ -225,43 +267,46 @@ class InverseDynamicsQP:
     ) -> Solution:
         """Torques for this step (after `begin`). `planted`: right, left foot on the floor. `tasks`: costs on x."""
         m, d, cfg = self.model, data, self.cfg
+        nv, nb, dofs = self.nv, self.nb, self.dofs
         mujoco.mj_fullM(m, d, self._full_m)
-        mass_matrix = self._full_m[self.dofs, self.dofs]
-        h = d.qfrc_bias[self.dofs] - d.qfrc_passive[self.dofs]
-        nv, nb = self.nv, self.nb
+        h = d.qfrc_bias[dofs] - d.qfrc_passive[dofs]
         corner_pos = self.corner_pos
-        jc = np.zeros((24, nv))  # corner linear Jacobians
-        for c in range(8):
-            mujoco.mj_jac(m, d, self._jp, None, corner_pos[c], self.foot_bodies[c // CORNERS_PER_FOOT])
-            jc[3 * c : 3 * c + 3] = self._jp[:, self.dofs]
-        # Generalised contact force = Jc^T f, f_c = E beta_c: the map from beta, (37, 32).
-        e_block = self.e_block
-        jc_e = jc.T @ e_block
-        rows_eq, b_eq = [np.hstack([mass_matrix[0:6], -jc_e[0:6]])], [-h[0:6]]
+        # The equations of motion as rows on x: [M | -Jc^T E] x = tau - h for the 31 hinges, = -h for the
+        # root's 6. A corner c of a sole at r_c from its centre has the linear Jacobian Jp - skew(r_c) Jr of
+        # the sole's, so its edges' generalised forces are Jc^T E = Jp^T E + Jr^T skew(r_c) E; a swing
+        # foot's columns stay 0 (its beta is bound to 0).
+        dyn = np.zeros((nv, self.n))
+        dyn[:, :nv] = self._full_m[dofs, dofs]
+        per_foot = CORNERS_PER_FOOT * EDGES
+        foot_rows, foot_b = [], []
         for foot in (0, 1):
             if not planted[foot]:
                 continue
             g = self.foot_geoms[foot]
-            j, jdq = self.jacobians(d, d.geom_xpos[g], self.foot_bodies[foot], dot=True)
-            vel = j @ d.qvel[self.dofs]
-            rows_eq.append(np.hstack([j, np.zeros((6, nb))]))
-            b_eq.append(-cfg.foot_damping_per_s * vel - jdq)
-        a_eq, b_eq = np.vstack(rows_eq), np.concatenate(b_eq)
+            centre = d.geom_xpos[g]
+            j, jdq = self.jacobians(d, centre, self.foot_bodies[foot], dot=True)
+            arms = corner_pos[CORNERS_PER_FOOT * foot : CORNERS_PER_FOOT * (foot + 1)] - centre
+            moments = (arms @ self.edge_moments).reshape(CORNERS_PER_FOOT, 3, EDGES).transpose(1, 0, 2)
+            cols = slice(nv + foot * per_foot, nv + (foot + 1) * per_foot)
+            dyn[:, cols] = -(
+                np.tile(j[0:3].T @ self.edges, (1, CORNERS_PER_FOOT))
+                + j[3:6].T @ moments.reshape(3, per_foot)
+            )
+            foot_rows.append(j)
+            foot_b.append(-cfg.foot_damping_per_s * (j @ d.qvel[dofs]) - jdq)
+        a_eq = np.zeros((6 + 6 * len(foot_rows), self.n))
+        a_eq[0:6] = dyn[0:6]
+        for i, j in enumerate(foot_rows):
+            a_eq[6 + 6 * i : 12 + 6 * i, :nv] = j  # a planted sole's 6-D acceleration damps its velocity
+        b_eq = np.concatenate([-h[0:6], *foot_b])
         root_eq, root_b = a_eq[:6], b_eq[:6]  # the floating base alone (planted feet as costs: a fallback)
         # Inequalities by kind: torques, the force under each planted foot, the capture point.
-        blocks = {
-            "torque": (np.hstack([mass_matrix[6:], -jc_e[6:]]), -self.limits - h[6:], self.limits - h[6:])
-        }
-        per_foot = CORNERS_PER_FOOT * EDGES
-        force_rows = []
-        for foot in (0, 1):
-            if planted[foot]:
-                row = np.zeros(self.n)
-                row[nv + foot * per_foot : nv + (foot + 1) * per_foot] = 1.0  # every edge has n.e = 1
-                force_rows.append(row)
-        if force_rows:
-            k = len(force_rows)
-            blocks["force"] = (np.array(force_rows), np.full(k, cfg.min_foot_force_n), np.full(k, BIG))
+        blocks = {"torque": (dyn[6:], -self.limits - h[6:], self.limits - h[6:])}
+        both = (bool(planted[0]), bool(planted[1]))
+        if any(both):
+            k = sum(both)
+            rows = self._force_rows[[f for f in (0, 1) if both[f]]]  # every edge has n.e = 1
+            blocks["force"] = (rows, np.full(k, cfg.min_foot_force_n), np.full(k, BIG))
         if capture and all(planted):
             blocks["capture"] = self._capture_rows(d, corner_pos)
         clear = self._obstacle_rows(d)
@@ -271,10 +316,7 @@ class InverseDynamicsQP:
         if apart is not None:
             blocks["self contact"] = apart
         # Simple bounds: qacc free, beta >= 0 (= 0 under a swing foot).
-        lo_x = np.concatenate([np.full(nv, -BIG), np.zeros(nb)])
-        hi_x = np.concatenate(
-            [np.full(nv, BIG), np.repeat([BIG if planted[f] else 0.0 for f in (0, 1)], per_foot)]
-        )
+        lo_x, hi_x = self._bounds[both]
         lo_j, hi_j = lo_x.copy(), hi_x.copy()
         if cfg.limit_horizon_s > 0:
             h_s = cfg.limit_horizon_s
@@ -288,13 +330,13 @@ class InverseDynamicsQP:
             lo_v = np.minimum((-self.speed_limits - qd) / t_v, cap)
             lo_j[6:nv] = np.maximum(lo_j[6:nv], lo_v)
             hi_j[6:nv] = np.maximum(np.minimum(hi_j[6:nv], hi_v), lo_j[6:nv])
-        hess = np.zeros((self.n, self.n))
+        hess = self._regularisation.copy()
         grad = np.zeros(self.n)
         for t in tasks:
-            hess += t.weight * t.a.T @ t.a
-            grad -= t.weight * t.a.T @ t.b
-        hess[np.arange(nv), np.arange(nv)] += cfg.qacc_reg
-        hess[np.arange(nv, self.n), np.arange(nv, self.n)] += cfg.force_reg
+            c0, c1 = t.col, t.col + t.a.shape[1]
+            wa = t.weight * t.a
+            hess[c0:c1, c0:c1] += wa.T @ t.a
+            grad[c0:c1] -= wa.T @ t.b
         x, status = self._qp(hess, grad, a_eq, b_eq, list(blocks.values()), lo_j, hi_j)
         for margin, what in (
             ("capture", "capture point"),
@@ -328,10 +370,10 @@ class InverseDynamicsQP:
                                 corner_pos, f"no solution ({status}; without limits: {fallback})")  # fmt: skip
             status = "torque limits dropped"
         qacc, beta = x[:nv], x[nv:]
-        tau = np.clip(mass_matrix[6:] @ qacc + h[6:] - jc_e[6:] @ beta, -self.limits, self.limits)
-        forces = (e_block @ beta).reshape(8, 3)
-        residual = mass_matrix[0:6] @ qacc + h[0:6] - jc_e[0:6] @ beta
-        return Solution(qacc, beta, tau, forces, corner_pos, status, residual)
+        wrench = dyn @ x + h  # M qacc + h - Jc^T E beta: the root's 6 (0: no external force), the torques
+        tau = np.clip(wrench[6:], -self.limits, self.limits)
+        forces = (self.e_block @ beta).reshape(8, 3)
+        return Solution(qacc, beta, tau, forces, corner_pos, status, wrench[0:6])
 
     def empty(self) -> Solution:
         """A solution of zeros (for a step that solved nothing)."""
@@ -343,12 +385,12 @@ class InverseDynamicsQP:
         cp = c + v T + a T^2 / 2 + (v + a T) / omega, inside the support polygon shrunk by the margin."""
         cfg = self.cfg
         com, vel = self.com(d)
-        height = max(com[2] - float(np.min(corners[:, 2])), 0.3)
+        height = max(float(com[2]) - min(corners[:, 2].tolist()), 0.3)
         omega = math.sqrt(GRAVITY_MPS2 / height)
         t = cfg.capture_horizon_s
         k = 0.5 * t * t + t / omega  # d cp / d a
         cp0 = com[0:2] + vel[0:2] * (t + 1.0 / omega)
-        normals, offsets = polygon_halfplanes(convex_hull(corners[:, 0:2]), cfg.capture_margin_m)
+        normals, offsets = polygon_halfplanes(_hull(corners[:, 0:2].tolist()), cfg.capture_margin_m)
         # a_xy = (sum of forces)_xy / m: the x, y rows of the edges summed over corners.
         force_xy = self.force_sum[0:2] / self.mass  # (2, 32)
         row = np.zeros((len(normals), self.n))
@@ -364,16 +406,14 @@ class InverseDynamicsQP:
         rows = []
         centres = d.geom_xpos
         bound = np.linalg.norm(centres[self._pair_a] - centres[self._pair_b], axis=1) - self._pair_reach
-        for k in np.flatnonzero(bound <= cfg.activation_m):
+        for k in np.flatnonzero(bound <= cfg.activation_m).tolist():
             pair = self.limb_pairs[k]
-            g, normal, pa, pb = gap(self.model, d, pair)
+            g, normal, pa, pb = axis_gap(self.model, d, pair, cfg.activation_m, self._fromto)
             if g > cfg.activation_m:
                 continue
-            ja, jda = self.jacobians(d, pa, int(self.model.geom_bodyid[pair.a]), dot=True)
-            jb, jdb = self.jacobians(d, pb, int(self.model.geom_bodyid[pair.b]), dot=True)
-            rows.append(
-                self._gap_row(d, normal @ (jb[0:3] - ja[0:3]), g, float(normal @ (jdb[0:3] - jda[0:3])))
-            )
+            ja, jda = self.jacobians(d, pa, self._geom_body[pair.a], dot=True, linear=True)
+            jb, jdb = self.jacobians(d, pb, self._geom_body[pair.b], dot=True, linear=True)
+            rows.append(self._gap_row(d, normal @ (jb - ja), g, float(normal @ (jdb - jda))))
         return self._gap_block(rows)
 
     def _obstacle_rows(self, d: mujoco.MjData):
@@ -389,8 +429,8 @@ class InverseDynamicsQP:
             g, away, point = obstacle_gap(self.model, d, pair)
             if g > cfg.activation_m:
                 continue
-            ja, jda = self.jacobians(d, point, int(self.model.geom_bodyid[pair.a]), dot=True)
-            rows.append(self._gap_row(d, away @ ja[0:3], g, float(away @ jda[0:3])))
+            ja, jda = self.jacobians(d, point, self._geom_body[pair.a], dot=True, linear=True)
+            rows.append(self._gap_row(d, away @ ja, g, float(away @ jda)))
         return self._gap_block(rows)
 
     def _gap_row(self, d: mujoco.MjData, j: np.ndarray, g: float, jdq: float) -> tuple[np.ndarray, float]:

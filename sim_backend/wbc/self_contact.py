@@ -19,6 +19,7 @@ on the table's end and rested the free hand and forearm on its top, forces the Q
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -139,6 +140,33 @@ def gap(
     return dist - ra - rb, normal, pa, pb
 
 
+def axis_gap(
+    model: mujoco.MjModel, data: mujoco.MjData, pair: GeomPair, distmax: float, fromto: np.ndarray
+) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """`gap` from MuJoCo's `mj_geomDistance` (inf from `distmax` on, where MuJoCo stops): the gap, the unit
+    normal from a to b, and the closest points on the two axes (the surface points moved back in by the
+    radii). One C call per pair: numpy on the few near pairs of a step cost 20 times more."""
+    dist = float(mujoco.mj_geomDistance(model, data, pair.a, pair.b, distmax, fromto))
+    if dist >= distmax:
+        return math.inf, _UP, _UP, _UP
+    on_a, on_b = fromto[0:3], fromto[3:6]
+    diff = (on_b - on_a) if dist >= 0.0 else (on_a - on_b)  # overlapping: the surface points have crossed
+    n = math.sqrt(float(diff @ diff))
+    if n < 1e-9:  # touching: along the centres
+        diff = data.geom_xpos[pair.b] - data.geom_xpos[pair.a]
+        n = max(math.sqrt(float(diff @ diff)), 1e-9)
+    normal = diff / n
+    return (
+        dist,
+        normal,
+        on_a - model.geom_size[pair.a, 0] * normal,
+        on_b + model.geom_size[pair.b, 0] * normal,
+    )
+
+
+_UP = np.array([0.0, 0.0, 1.0])
+
+
 def obstacle_pairs(model: mujoco.MjModel, body_ids, names: tuple[str, ...] = OBSTACLES) -> list[GeomPair]:
     """(a, b) pairs of the player's sphere and capsule geoms `a` and the world's obstacles `b` (boxes fixed
     in the world, by name; absent ones skipped) that MuJoCo's collision filter lets touch."""
@@ -159,7 +187,7 @@ def box_bound(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray, box
     """Per pair, the distance from geom `geoms[k]`'s centre to box `boxes[k]` (0 inside): at most the
     shapes' gap plus the geom's reach."""
     rel = data.geom_xpos[geoms] - data.geom_xpos[boxes]
-    local = np.einsum("kji,kj->ki", data.geom_xmat[boxes].reshape(-1, 3, 3), rel)  # R^T rel
+    local = np.matmul(rel[:, None, :], data.geom_xmat[boxes].reshape(-1, 3, 3))[:, 0]  # R^T rel = rel^T R
     outside = np.maximum(np.abs(local) - model.geom_size[boxes], 0.0)
     return np.linalg.norm(outside, axis=1)
 

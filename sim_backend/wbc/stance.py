@@ -120,6 +120,59 @@ def reach_steps(feet_now: np.ndarray, feet_goal: np.ndarray, t_start_s: float, t
     return steps, where
 
 
+def reach_ends(feet_now: np.ndarray, goals: np.ndarray, t_start_s: float, t_done_s: np.ndarray,
+               facing_yaw: float, timing: StepTiming = StepTiming(), min_width_m: float = 0.22,
+               max_forward_m: float = 0.15, max_back_m: float = 0.3, max_side_m: float = 0.35,
+               ) -> np.ndarray:  # fmt: skip
+    """Where `reach_steps` leaves the feet, for many goals at once: `goals` (n, 2, 3), `t_done_s` (n,);
+    returns the soles' (n, 2, 2) floor positions. The stroke chooser asks this of every variation at
+    every ball instant (hundreds per ball), where one `reach_steps` per pair was most of its time."""
+    now = np.asarray(feet_now, float)[:, 0:2]
+    way = np.asarray(goals, float)[:, :, 0:2] - now  # (n, 2, 2)
+    n = len(way)
+    ways = np.sqrt(np.sum(way * way, axis=2))  # (n, 2)
+    move = way.mean(axis=1)  # (n, 2)
+    lead = move @ now.T  # (n, 2): how far each foot is along the move
+    first = (lead[:, 1] > lead[:, 0]).astype(int)  # the lead foot (the right one on a tie, as argsort)
+    rows = np.arange(n)
+    moves_first = ways[rows, first] > timing.min_move_m
+    moves_second = ways[rows, 1 - first] > timing.min_move_m
+    fit = np.floor(
+        (np.asarray(t_done_s, float) - timing.settle_s - t_start_s) / (timing.shift_s + timing.swing_s) + 1e-9
+    )
+    # The feet that step, in order: the lead foot if it must move, then the other.
+    a = np.where(moves_first, first, np.where(moves_second, 1 - first, -1))
+    a = np.where(fit >= 1, a, -1)
+    b = np.where(moves_first & moves_second & (fit >= 2), 1 - first, -1)
+    left = np.array([-np.sin(facing_yaw), np.cos(facing_yaw)])
+    ahead = np.array([np.cos(facing_yaw), np.sin(facing_yaw)])
+    fwd, side = way @ ahead, way @ left  # (n, 2)
+    d = (np.clip(fwd, -max_back_m, max_forward_m)[..., None] * ahead
+         + np.clip(side, -max_side_m, max_side_m)[..., None] * left)  # fmt: skip
+    length = np.sqrt(np.sum(d * d, axis=2))
+    d = np.where(
+        (length > timing.max_step_m)[..., None],
+        d * (timing.max_step_m / np.maximum(length, 1e-12))[..., None],
+        d,
+    )
+    raw = now + d  # (n, 2, 2) each foot's end if it steps
+
+    def widened(end: np.ndarray, other: np.ndarray, foot: int) -> np.ndarray:
+        # The left foot kept left of the right one by `min_width_m`.
+        sign = 1.0 if foot == 1 else -1.0
+        gap = sign * ((end - other) @ left)
+        return end + np.where(gap < min_width_m, sign * (min_width_m - gap), 0.0)[:, None] * left
+
+    where = np.broadcast_to(now, (n, 2, 2)).copy()
+    for foot in (0, 1):
+        sel = a == foot
+        where[sel, foot] = widened(raw[sel, foot], now[1 - foot][None, :], foot)
+    for foot in (0, 1):
+        sel = b == foot
+        where[sel, foot] = widened(raw[sel, foot], where[sel, 1 - foot], foot)
+    return where
+
+
 def com_drop(feet: np.ndarray, clip_feet: np.ndarray, facing_yaw: float, per_m: float) -> np.ndarray:
     """(0, 0, -dz): the centre of mass lowered `per_m` per metre the feet stand further apart front to
     back than the clip has them (beyond 5 cm), so that the rear leg is not stretched straight (a straight

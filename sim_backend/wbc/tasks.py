@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from sim_backend.wbc.qp import InverseDynamicsQP, Task, skew
+from sim_backend.wbc.qp import InverseDynamicsQP, Task
 from sim_backend.wbc.track import TrackSample, rotation_vector
 from sim_backend.world.dimensions import GRAVITY_MPS2
 
@@ -77,7 +77,7 @@ def pose_task(
     v = j @ data.qvel[qp.dofs]
     err = np.concatenate([g_pos - pos, rotation_vector(g_rot @ rot.T)])
     a_des = np.concatenate([g_acc, g_alpha]) + gains.kp * err + gains.kd * (np.concatenate([g_vel, g_w]) - v)
-    return Task(name, np.hstack([j, np.zeros((6, qp.nb))]), a_des - jdq, weight)
+    return Task(name, j, a_des - jdq, weight)
 
 
 def paddle_task(qp: InverseDynamicsQP, data: mujoco.MjData, goal: PaddleGoal, weight: float,
@@ -104,23 +104,23 @@ def com_task(qp: InverseDynamicsQP, data: mujoco.MjData, com, com_vel, com_acc, 
     scaled by `height_scale` while the CoM is within `band_m` of `com`'s height, full again at 2 x `band_m`."""
     c, v = qp.com(data)
     a_des = com_acc + gains.kp * (com - c) + gains.kd * (com_vel - v)
-    a = np.hstack([np.zeros((3, qp.nv)), qp.force_sum])
+    a = qp.force_sum.copy()
     b = qp.mass * (a_des + np.array([0.0, 0.0, GRAVITY_MPS2]))
     if height_scale != 1.0:
         off = abs(float(com[2] - c[2]))
         k = height_scale + (1.0 - height_scale) * float(np.clip(off / band_m - 1.0, 0.0, 1.0))
         a[2] *= k
         b[2] *= k
-    return Task("com", a, b, weight)
+    return Task("com", a, b, weight, col=qp.nv)
 
 
 def angular_momentum_task(qp: InverseDynamicsQP, data: mujoco.MjData, weight: float, damping: float) -> Task:
     """Centroidal angular momentum L damped: sum (p_c - com) x f_c = -damping L (corners from `qp.begin`)."""
     c, _ = qp.com(data)
-    a = np.zeros((3, qp.n))
-    for k in range(8):
-        a[:, qp.nv + 4 * k : qp.nv + 4 * k + 4] = skew(qp.corner_pos[k] - c) @ qp.edges
-    return Task("angular momentum", a, -damping * qp.angular_momentum(data), weight)
+    # Column 4 k + e: the moment (p_k - com) x edge_e of corner k's edge e, i.e. skew(p_k - com) @ edges,
+    # linear in the arm: sum_j arm_j (skew(unit_j) @ edges).
+    a = ((qp.corner_pos - c) @ qp.edge_moments).reshape(8, 3, 4).transpose(1, 0, 2).reshape(3, 32)
+    return Task("angular momentum", a, -damping * qp.angular_momentum(data), weight, col=qp.nv)
 
 
 def pelvis_task(qp: InverseDynamicsQP, data: mujoco.MjData, want_rot: np.ndarray, want_w: np.ndarray,
@@ -129,13 +129,14 @@ def pelvis_task(qp: InverseDynamicsQP, data: mujoco.MjData, want_rot: np.ndarray
     w = j[3:] @ data.qvel[qp.dofs]
     err = rotation_vector(want_rot @ data.xmat[qp.pelvis].reshape(3, 3).T)
     alpha = gains.kp * err + gains.kd * (want_w - w)
-    return Task("pelvis", np.hstack([j[3:], np.zeros((3, qp.nb))]), alpha - jdq[3:], weight)
+    return Task("pelvis", j[3:], alpha - jdq[3:], weight)
 
 
 def posture_task(qp: InverseDynamicsQP, data: mujoco.MjData, q_ref, qd_ref, qdd_ref, weight: float,
                  gains: Gains) -> Task:  # fmt: skip
     """The 31 hinges toward the reference: qdd* + kp (q* - q) + kd (qd* - qd)."""
     q, qd = data.qpos[qp.p.joint_qpos], data.qvel[qp.p.joint_qvel]
-    a = np.zeros((31, qp.n))
-    a[:, 6 : qp.nv] = np.eye(31)
-    return Task("posture", a, qdd_ref + gains.kp * (q_ref - q) + gains.kd * (qd_ref - qd), weight)
+    return Task("posture", _EYE31, qdd_ref + gains.kp * (q_ref - q) + gains.kd * (qd_ref - qd), weight, col=6)
+
+
+_EYE31 = np.eye(31)

@@ -79,6 +79,7 @@ class ClipTrack:
         with that speed computes, to round-off)."""
         k = float(speed) / self.speed
         out = copy.copy(self)
+        out._packed = None
         out.speed, out.fps, out.duration_s = float(speed), self.fps * k, self.duration_s / k
         for name in ("qvel", "com_vel", "paddle_vel", "paddle_angvel"):
             setattr(out, name, getattr(self, name) * k)
@@ -92,39 +93,56 @@ class ClipTrack:
         u = float(np.clip(t_clip_s * self.fps, 0.0, self.n - 1))
         f0 = min(int(u), self.n - 2)
         a = u - f0
-        held = t_clip_s < 0.0 or t_clip_s > self.duration_s
-
-        def lerp(x):
-            return (1 - a) * x[f0] + a * x[f0 + 1]
-
-        def moving(x):
-            return np.zeros_like(x[0]) if held else lerp(x)
-
+        frames = self._frames()
+        row = (1 - a) * frames[f0] + a * frames[f0 + 1]  # every per-frame quantity in one interpolation
+        if t_clip_s < 0.0 or t_clip_s > self.duration_s:
+            row[_RATES] = 0.0  # held: still
         rot = rot_z(yaw)
         shift = np.asarray(shift, float)
-        qpos = lerp(self.qpos)
+        qpos = row[0:38]
         q_root = quat.mul((np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)), tuple(qpos[3:7]))
         qpos[3:7] = np.asarray(q_root) / np.linalg.norm(q_root)
-        qpos[0:3] = rot @ qpos[0:3] + shift
-        qvel, qacc = moving(self.qvel), moving(self.qacc)
-        qvel[0:3], qacc[0:3] = rot @ qvel[0:3], rot @ qacc[0:3]  # world linear; angular is local
+        # The world's 3-vectors: the root's position, velocity and acceleration (its angular rates stay
+        # local), the CoM's, the paddle's and the soles'.
+        v = row[_VECTORS].reshape(-1, 3) @ rot.T
+        v[_PLACED] += shift
         nearest = int(round(u))
         return TrackSample(
-            qpos=qpos,
-            qvel=qvel,
-            qacc=qacc,
-            com=rot @ lerp(self.com) + shift,
-            com_vel=rot @ moving(self.com_vel),
-            com_acc=rot @ moving(self.com_acc),
-            paddle_pos=rot @ lerp(self.paddle_pos) + shift,
+            qpos=np.concatenate([v[0], qpos[3:38]]),
+            qvel=np.concatenate([v[1], row[41:75]]),
+            qacc=np.concatenate([v[2], row[78:112]]),
+            com=v[3],
+            com_vel=v[4],
+            com_acc=v[5],
+            paddle_pos=v[6],
             paddle_rot=rot @ self.paddle_rot[nearest],
-            paddle_vel=rot @ moving(self.paddle_vel),
-            paddle_acc=rot @ moving(self.paddle_acc),
-            paddle_angvel=rot @ moving(self.paddle_angvel),
-            paddle_angacc=rot @ moving(self.paddle_angacc),
-            feet_pos=(rot @ lerp(self.feet_pos).T).T + shift,
+            paddle_vel=v[7],
+            paddle_acc=v[8],
+            paddle_angvel=v[9],
+            paddle_angacc=v[10],
+            feet_pos=v[11:13],
             feet_rot=np.einsum("ij,fjk->fik", rot, self.feet_rot[nearest]),
         )
+
+    def _frames(self) -> np.ndarray:
+        """(n, 142) the per-frame arrays side by side (`_COLUMNS`), built at the first sample."""
+        if getattr(self, "_packed", None) is None:
+            self._packed = np.concatenate(
+                [getattr(self, name).reshape(self.n, -1) for name, _ in _COLUMNS], axis=1
+            )
+        return self._packed
+
+
+# The per-frame arrays in `ClipTrack._frames`' columns, and which of them are rates (zero while held).
+_COLUMNS = (("qpos", 38), ("qvel", 37), ("qacc", 37), ("com", 3), ("com_vel", 3), ("com_acc", 3), ("paddle_pos", 3),
+            ("paddle_vel", 3), ("paddle_acc", 3), ("paddle_angvel", 3), ("paddle_angacc", 3), ("feet_pos", 6))  # fmt: skip
+_START = dict(zip([c for c, _ in _COLUMNS], np.cumsum([0] + [w for _, w in _COLUMNS]).tolist(), strict=False))
+_RATES = np.concatenate(
+    [np.arange(_START[c], _START[c] + w) for c, w in _COLUMNS if "vel" in c or "acc" in c]
+)
+# The 3-vectors turned by the yaw, in this order: root position, velocity, acceleration, then com ... feet.
+_VECTORS = np.concatenate([np.arange(0, 3), np.arange(38, 41), np.arange(75, 78), np.arange(112, 142)])
+_PLACED = [0, 3, 6, 11, 12]  # of those, the positions (shifted)
 
 
 def rotation_vector(r: np.ndarray) -> np.ndarray:

@@ -14,7 +14,7 @@ from sim_backend.settings import WBC_CONTROLLER, MatchSettings, PlayerSpec
 from sim_backend.skill.reference import StrokeLibrary
 from sim_backend.wbc.footsteps import StepTiming
 from sim_backend.wbc.player import WbcPlayerConfig, WholeBodyPlayer, turn_between
-from sim_backend.wbc.stance import paced_stroke, reach_steps
+from sim_backend.wbc.stance import paced_stroke, reach_ends, reach_steps
 from sim_backend.world.body_world import READY_KEY, build_body_world
 from sim_backend.world.humanoid import PlayerConfig, joint_gains
 from sim_backend.world.physics import BallPhysics
@@ -55,6 +55,25 @@ def test_steps_stay_within_what_the_body_was_measured_to_stand() -> None:
     crossed[1, 1] = feet[0, 1] - 0.1
     _, end = reach_steps(feet, crossed, 0.0, 5.0, 0.0, TIMING)
     assert end[1, 1] - end[0, 1] == pytest.approx(0.22)
+
+
+def test_the_stroke_choosers_stances_for_many_goals_at_once_are_reach_steps_ends() -> None:
+    """`reach_ends` (all of a ball's candidate stances in one pass) ends the feet where `reach_steps`
+    (checked by hand above) does, goal by goal: far and near goals, any time left, both facings, crossed
+    feet and ties of the lead."""
+    rng = np.random.default_rng(0)
+    for yaw in (0.0, math.pi, 0.4):
+        feet = np.array([[-1.68, -0.157, 0.03], [-1.68, 0.157, 0.03]])
+        if yaw == math.pi:
+            feet = feet * [-1.0, -1.0, 1.0]
+        goals = feet + np.concatenate([rng.normal(0.0, 0.35, (300, 2, 2)), np.zeros((300, 2, 1))], axis=2)
+        goals[:20] = feet + [0.3, 0.0, 0.0]  # straight ahead: both feet equally far along, a tie
+        goals[20:40] = feet  # nowhere to go
+        done = rng.uniform(-0.2, 1.5, 300)
+        ends = reach_ends(feet, goals, 0.1, done, yaw, TIMING)
+        for g, t, e in zip(goals, done, ends, strict=True):
+            _, want = reach_steps(feet, g, 0.1, t, yaw, TIMING)
+            assert np.allclose(e, want[:, 0:2], atol=1e-12)
 
 
 def test_a_paced_stroke_is_the_same_path_slower(library) -> None:

@@ -17,6 +17,7 @@ from sim_backend.wbc.qp import QPConfig
 from sim_backend.wbc.self_contact import (
     GeomPair,
     SelfContactConfig,
+    axis_gap,
     box_bound,
     closest_points,
     gap,
@@ -83,6 +84,41 @@ def test_gaps_are_mujocos_geom_distances(seed: int) -> None:
         # The QP skips pairs by this bound, so it must never exceed the gap.
         centres = np.linalg.norm(d.geom_xpos[pair.a] - d.geom_xpos[pair.b])
         assert centres - reach(m)[pair.a] - reach(m)[pair.b] <= want + 1e-9
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_the_qps_gaps_from_mujoco_are_the_axes_closest_points_by_hand(seed: int) -> None:
+    """The QP takes each near pair's gap from one mj_geomDistance call (`axis_gap`); its gap, normal and
+    axis points are those of the segments' closest points computed by hand (`gap`), overlaps included,
+    and a pair beyond the activation distance comes back as inf."""
+    world = build_body_world([PlayerConfig()], motors=[True])
+    m, p = world.model, world.players[0]
+    d = mujoco.MjData(m)
+    mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
+    rng = np.random.default_rng(seed)
+    lo, hi = m.jnt_range[m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE].T
+    near = overlapping = far = 0
+    for _ in range(4):
+        d.qpos[p.joint_qpos] = rng.uniform(lo, hi)
+        mujoco.mj_forward(m, d)
+        for pair in limb_pairs(m, p.body_ids, p.prefix):
+            want, normal, pa, pb = gap(m, d, pair)
+            got, n, qa, qb = axis_gap(m, d, pair, 0.06, np.zeros(6))
+            if want >= 0.06 + 1e-9:
+                assert got == np.inf
+                far += 1
+                continue
+            if want > 0.06 - 1e-9:
+                continue  # at the cut-off itself either answer is right
+            near += 1
+            overlapping += want < 0.0
+            assert got == pytest.approx(want, abs=1e-6)
+            assert (
+                np.allclose(n, normal, atol=1e-5)
+                and np.allclose(qa, pa, atol=1e-5)
+                and np.allclose(qb, pb, atol=1e-5)
+            )
+    assert near > 10 and overlapping > 0 and far > 10
 
 
 def _pull_the_paddle_into_the_waist(self_contact: bool) -> tuple[int, float]:
