@@ -5,9 +5,12 @@ model, measured in the same loop; writes the "Whole-body controller" section of 
     .venv/bin/python bench/wbc.py --seconds 1  # to check the script
 
 Case 1 holds both bodies in the ready stance; case 2 plays a stroke clip in place on each (the
-contact window's paddle task included). The body world steps at 240 Hz, one QP per body per step. The
-ratios against MuJoCo's own step of the model are the figures (the machine is shared, so absolute rates
-are context), and where the controller's time goes is profiled by function.
+contact window's paddle task included); case 3 is what a user runs: `simulate --mode rally` with two
+humanoids on the whole-body controller (seed 11), stroke planning, ball world and recording included.
+The body world steps at 240 Hz, one QP per body per step, as the match steps it (mj_step2, then mj_step1
+at the new state, which the controllers read). The ratios against MuJoCo's own step of the model are the
+figures (the machine is shared, so absolute rates are context), and where the time goes is measured by
+function (wall clock).
 """
 
 from __future__ import annotations
@@ -39,8 +42,13 @@ from sim_backend.world.humanoid import PlayerConfig  # noqa: E402
 CLIP = "backhand_drive_00"
 GROUPS = {  # profile rows: label -> substrings of "file:function" (a function counts in its first match)
     "daqp solve (with its arrays, qp._qp)": ("qp.py:_qp",),
-    "QP set-up (matrices, Jacobians, tasks)": ("qp.py", "tasks.py"),
-    "mj_forward": ("mj_forward",),
+    "limb and table gap rows": (
+        "qp.py:_self_contact_rows",
+        "qp.py:_obstacle_rows",
+        "self_contact.py",
+        "mj_geomDistance",
+    ),
+    "other QP set-up (matrices, Jacobians, tasks)": ("qp.py", "tasks.py", "mj_jac", "mj_fullM"),
     "clip samples": ("track.py",),
 }
 
@@ -54,12 +62,12 @@ def run(seconds: float, stroke: bool, profile: bool = False) -> dict:
     kin = ClipKinematics(config)
     clip = load_clip(FEASIBLE_MOTIONS / (f"{CLIP}.npz" if stroke else "ready.npz"))
     track = ClipTrack(clip, config, kin)
-    bodies = [BodyController(m, p) for p in world.players]
+    bodies = [BodyController(m, p, forward=False) for p in world.players]
     yaws = [0.0, np.pi]
     q = [slice(p.root_qpos.start, p.joint_qpos.stop) for p in world.players]
     for i in range(2):  # each body in the clip's first frame on its own side
         d.qpos[q[i]] = track.sample(0.0, yaws[i]).qpos  # the yaw of side 1 turns the clip onto its side
-    mujoco.mj_forward(m, d)
+    mujoco.mj_forward(m, d)  # the stages the controllers read, as BodyGroup.step leaves them
     t_contact = clip.contact_frame / clip.fps if clip.contact_frame >= 0 else -1.0
     steps = int(round(seconds / m.opt.timestep))
     control = raw = 0.0
@@ -76,7 +84,8 @@ def run(seconds: float, stroke: bool, profile: bool = False) -> dict:
         if prof:
             prof.disable()
         c1 = time.perf_counter()
-        mujoco.mj_step(m, d)
+        mujoco.mj_step2(m, d)
+        mujoco.mj_step1(m, d)
         raw += time.perf_counter() - c1
         control += c1 - c0
     out = {
@@ -100,13 +109,75 @@ def run(seconds: float, stroke: bool, profile: bool = False) -> dict:
     return out
 
 
+def rally(points: int) -> dict:
+    """`simulate --mode rally` with two humanoids on the whole-body controller: wall clock by part."""
+    from sim_backend.ballistics.planner import RacketPlanner
+    from sim_backend.match.loop import simulate
+    from sim_backend.players.humanoid import BodyGroup
+    from sim_backend.settings import WBC_CONTROLLER, MatchSettings, PlayerSpec
+    from sim_backend.wbc import qp as qp_module
+    from sim_backend.wbc.player import WholeBodyPlayer
+    from sim_backend.world.ball_world import BallWorld
+
+    spent: dict[str, float] = {}
+    unsolved = [0]
+    parts = {  # label -> (owner, method); a part's time includes the parts it calls
+        "controllers (QP set-up and solve, tasks)": (BodyController, "step"),
+        "daqp solves (with their arrays)": (qp_module.InverseDynamicsQP, "_qp"),
+        "stroke planning (choice, aim, steps)": (WholeBodyPlayer, "plan"),
+        "players' set-up (stroke library)": (WholeBodyPlayer, "__init__"),
+        "MuJoCo body world step (mj_step2 + mj_step1)": (BodyGroup, "step"),
+        "ball world": (BallWorld, "advance"),
+        "racket planner (serves, floating aim)": (RacketPlanner, "plan_return"),
+    }
+    originals = {}
+    for label, (owner, name) in parts.items():
+        f = getattr(owner, name)
+        originals[label] = f
+
+        def timed(*a, _f=f, _label=label, **k):
+            c = time.perf_counter()
+            try:
+                out = _f(*a, **k)
+            finally:
+                spent[_label] = spent.get(_label, 0.0) + time.perf_counter() - c
+            if _f is BodyController.step and out.status.startswith("no solution"):
+                unsolved[0] += 1
+            return out
+
+        setattr(owner, name, timed)
+    try:
+        hp = PlayerSpec(kind="humanoid", controller=WBC_CONTROLLER)
+        start = time.perf_counter()
+        rec = simulate(MatchSettings(mode="rally", points=points, seed=11, players=(hp, hp)))
+        wall = time.perf_counter() - start
+    finally:
+        for label, (owner, name) in parts.items():
+            setattr(owner, name, originals[label])
+    steps = rec.duration_s / 240.0**-1
+    raw = spent["MuJoCo body world step (mj_step2 + mj_step1)"]
+    return {
+        "steps": int(round(steps)),
+        "raw_steps_per_s": steps / raw,
+        "controlled_steps_per_s": steps / wall,
+        "ratio": raw / wall,
+        "x_real_time": rec.duration_s / wall,
+        "failures": unsolved[0],
+        "shares": {label: v / wall for label, v in spent.items()},
+        "wall_s": wall,
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=4.0)
+    ap.add_argument("--points", type=int, default=3, help="rally points of case 3")
     args = ap.parse_args()
+    match = rally(args.points)
     rows = [
         ("ready stance, both bodies", run(args.seconds, False)),
         ("stroke clip in place, both bodies", run(args.seconds, True)),
+        (f"humanoid rally, {args.points} points (`simulate --mode rally`, seed 11)", match),
     ]
     prof = run(min(args.seconds, 2.0), True, profile=True)
     rev = os.popen(f"git -C {ROOT} rev-parse --short HEAD").read().strip()
@@ -125,6 +196,17 @@ def main() -> None:
     lines += ["", "Where the controllers' time goes (stroke case, profiled; shares of the controllers' time, "
               "profiler overhead included):", ""]  # fmt: skip
     lines += [f"- {label}: {100 * share:.0f} %" for label, share in prof["shares"].items()]
+    lines += ["", f"Where the rally's wall clock goes (case 3, {match['wall_s']:.1f} s; a part includes the parts it "
+              "calls: the daqp solves are inside the controllers, the controllers inside neither planning nor "
+              "stepping):", ""]  # fmt: skip
+    lines += [
+        f"- {label}: {100 * share:.0f} %"
+        for label, share in sorted(match["shares"].items(), key=lambda kv: -kv[1])
+    ]
+    lines += [
+        "",
+        "In the rally, steps without a solution are the QP steps that fell back to the safe hold (a fallen body is limp and solves nothing).",
+    ]
     print("\n".join(lines))
     write_section("wbc", lines)
 

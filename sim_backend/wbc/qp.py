@@ -217,6 +217,9 @@ class InverseDynamicsQP:
         self._obs_a = np.array([pr.a for pr in self.obstacle_pairs], int)
         self._obs_b = np.array([pr.b for pr in self.obstacle_pairs], int)
         self._obs_reach = reach(model)[self._obs_a] if self.obstacle_pairs else np.zeros(0)
+        self._obs_frames: tuple[np.ndarray, np.ndarray] | None = None
+        static = all(int(model.body_weldid[model.geom_bodyid[b]]) == 0 for b in self._obs_b.tolist())
+        assert static, "the table and the net must be fixed in the world"
         assert FOOT_GEOMS == ("right_foot", "left_foot")
 
     # -- kinematic quantities --------------------------------------------------------------------------
@@ -423,7 +426,12 @@ class InverseDynamicsQP:
             return None
         cfg = self.cfg.self_contact
         rows = []
-        near = box_bound(self.model, d, self._obs_a, self._obs_b) - self._obs_reach
+        if self._obs_frames is None:  # the obstacles are fixed in the world: their frames once
+            self._obs_frames = (
+                d.geom_xpos[self._obs_b].copy(),
+                d.geom_xmat[self._obs_b].reshape(-1, 3, 3).copy(),
+            )
+        near = box_bound(self.model, d, self._obs_a, self._obs_b, self._obs_frames) - self._obs_reach
         for k in np.flatnonzero(near <= cfg.activation_m):
             pair = self.obstacle_pairs[k]
             g, away, point = obstacle_gap(self.model, d, pair)

@@ -183,13 +183,15 @@ def obstacle_pairs(model: mujoco.MjModel, body_ids, names: tuple[str, ...] = OBS
     ]
 
 
-def box_bound(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+def box_bound(model: mujoco.MjModel, data: mujoco.MjData, geoms: np.ndarray, boxes: np.ndarray,
+              frames: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:  # fmt: skip
     """Per pair, the distance from geom `geoms[k]`'s centre to box `boxes[k]` (0 inside): at most the
-    shapes' gap plus the geom's reach."""
-    rel = data.geom_xpos[geoms] - data.geom_xpos[boxes]
-    local = np.matmul(rel[:, None, :], data.geom_xmat[boxes].reshape(-1, 3, 3))[:, 0]  # R^T rel = rel^T R
+    shapes' gap plus the geom's reach. `frames`: the boxes' centres (k, 3) and rotations (k, 3, 3) where
+    the caller keeps them (boxes fixed in the world), else read from `data`."""
+    centres, rots = frames or (data.geom_xpos[boxes], data.geom_xmat[boxes].reshape(-1, 3, 3))
+    local = np.matmul((data.geom_xpos[geoms] - centres)[:, None, :], rots)[:, 0]  # R^T rel = rel^T R
     outside = np.maximum(np.abs(local) - model.geom_size[boxes], 0.0)
-    return np.linalg.norm(outside, axis=1)
+    return np.sqrt(np.sum(outside * outside, axis=1))
 
 
 def obstacle_gap(model: mujoco.MjModel, data: mujoco.MjData, pair: GeomPair,

@@ -121,7 +121,7 @@ class ClipTrack:
             paddle_angvel=v[9],
             paddle_angacc=v[10],
             feet_pos=v[11:13],
-            feet_rot=np.einsum("ij,fjk->fik", rot, self.feet_rot[nearest]),
+            feet_rot=rot @ self.feet_rot[nearest],  # (3, 3) @ (2, 3, 3): each sole turned
         )
 
     def _frames(self) -> np.ndarray:
