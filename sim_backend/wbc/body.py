@@ -4,6 +4,7 @@ QP turns them into torques, and a step without a solution holds the body safely 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -80,7 +81,7 @@ class BodyController:
     def step(self, t_s: float, data: mujoco.MjData, cmd: Command) -> StepLog:
         """Solve this step's QP from the current state (mj_forward first, with `forward`) and write the torques."""
         qp, w = self.qp, self.w
-        if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+        if not math.isfinite(float(data.qpos.sum() + data.qvel.sum())):  # a NaN or inf anywhere
             # A diverged state (the match voids the point): no QP on NaN (the solver would not return).
             data.ctrl[self.p.actuator_ids] = 0.0
             self.failures += 1

@@ -16,6 +16,7 @@ The interface is the skill controller's (reset, act, plan, serve_toss, plan_serv
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass, replace
 
 import mujoco
@@ -105,6 +106,10 @@ class WbcPlayerConfig:
     min_joint_speed: float = 5.0
 
 
+# Stroke -> {player config: its ClipTrack at pace 1}; strokes are compared by identity and dropped with them.
+_SHARED_TRACKS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 class WholeBodyPlayer:
     """One humanoid of a body world on motor actuators, playing balls with the whole-body controller."""
 
@@ -154,11 +159,16 @@ class WholeBodyPlayer:
     def track(self, stroke: Stroke, pace: float = 1.0) -> ClipTrack:
         key = (id(stroke), pace)
         if key not in self._tracks:
-            self._tracks[key] = (
-                ClipTrack(stroke.clip, self.library.config, self.kin)
-                if pace == 1.0
-                else self.track(stroke).paced(pace)
-            )
+            if pace != 1.0:
+                self._tracks[key] = self.track(stroke).paced(pace)
+            else:
+                # The forward kinematics of a clip once for every player of its body (the two players
+                # of a match play the same feasible library's strokes): half a second per player.
+                shared = _SHARED_TRACKS.setdefault(stroke, {})
+                config = self.library.config
+                if config not in shared:
+                    shared[config] = ClipTrack(stroke.clip, config, self.kin)
+                self._tracks[key] = shared[config]
         return self._tracks[key]
 
     def feet_now(self, data: mujoco.MjData) -> np.ndarray:

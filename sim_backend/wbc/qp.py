@@ -254,7 +254,11 @@ class InverseDynamicsQP:
         """Once per step after mj_forward: the subtree velocities and momenta (mj_forward leaves them
         out) and the sole corners (`corner_pos`, right foot's first)."""
         mujoco.mj_subtreeVel(self.model, data)
-        self.corner_pos = np.vstack([self.corners(data, 0), self.corners(data, 1)])
+        g = self.foot_geoms
+        rots = data.geom_xmat[g].reshape(2, 3, 3)  # corner_local @ R^T for both soles at once
+        self.corner_pos = (
+            np.matmul(self.corner_local, rots.transpose(0, 2, 1)) + data.geom_xpos[g][:, None, :]
+        ).reshape(8, 3)
 
     def com(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """Centre of mass and its velocity (after `begin`)."""

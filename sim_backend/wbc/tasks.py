@@ -75,9 +75,10 @@ def pose_task(
     pos, rot = have
     g_pos, g_rot, g_vel, g_w, g_acc, g_alpha = want
     v = j @ data.qvel[qp.dofs]
-    err = np.concatenate([g_pos - pos, rotation_vector(g_rot @ rot.T)])
-    a_des = np.concatenate([g_acc, g_alpha]) + gains.kp * err + gains.kd * (np.concatenate([g_vel, g_w]) - v)
-    return Task(name, j, a_des - jdq, weight)
+    b = np.empty(6)
+    b[0:3] = g_acc + gains.kp * (g_pos - pos) + gains.kd * (g_vel - v[0:3])
+    b[3:6] = g_alpha + gains.kp * rotation_vector(g_rot @ rot.T) + gains.kd * (g_w - v[3:6])
+    return Task(name, j, b - jdq, weight)
 
 
 def paddle_task(qp: InverseDynamicsQP, data: mujoco.MjData, goal: PaddleGoal, weight: float,

@@ -12,7 +12,6 @@ import numpy as np
 
 from sim_backend.skill.motion_clip import MotionClip
 from sim_backend.skill.reference import ReferenceKinematics, rot_z
-from sim_backend.world import quat
 from sim_backend.world.humanoid import PlayerConfig
 
 
@@ -90,7 +89,7 @@ class ClipTrack:
     def sample(self, t_clip_s: float, yaw: float = 0.0, shift=(0.0, 0.0, 0.0)) -> TrackSample:
         """The clip at clip time `t_clip_s` (held before 0 and after its end), turned by `yaw` about the
         world z axis and then shifted by `shift`."""
-        u = float(np.clip(t_clip_s * self.fps, 0.0, self.n - 1))
+        u = min(max(float(t_clip_s) * self.fps, 0.0), float(self.n - 1))
         f0 = min(int(u), self.n - 2)
         a = u - f0
         frames = self._frames()
@@ -100,12 +99,16 @@ class ClipTrack:
         rot = rot_z(yaw)
         shift = np.asarray(shift, float)
         qpos = row[0:38]
-        q_root = quat.mul((np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)), tuple(qpos[3:7]))
-        qpos[3:7] = np.asarray(q_root) / np.linalg.norm(q_root)
+        # The root's rotation turned by the yaw about z: (cos(yaw/2), 0, 0, sin(yaw/2)) * q, normalised.
+        c, z = math.cos(yaw / 2), math.sin(yaw / 2)
+        w, x, y, k = qpos[3:7].tolist()
+        q = (c * w - z * k, c * x - z * y, c * y + z * x, c * k + z * w)
+        norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        qpos[3:7] = (q[0] / norm, q[1] / norm, q[2] / norm, q[3] / norm)
         # The world's 3-vectors: the root's position, velocity and acceleration (its angular rates stay
         # local), the CoM's, the paddle's and the soles'.
         v = row[_VECTORS].reshape(-1, 3) @ rot.T
-        v[_PLACED] += shift
+        v += _PLACED * shift
         nearest = int(round(u))
         return TrackSample(
             qpos=np.concatenate([v[0], qpos[3:38]]),
@@ -142,7 +145,8 @@ _RATES = np.concatenate(
 )
 # The 3-vectors turned by the yaw, in this order: root position, velocity, acceleration, then com ... feet.
 _VECTORS = np.concatenate([np.arange(0, 3), np.arange(38, 41), np.arange(75, 78), np.arange(112, 142)])
-_PLACED = [0, 3, 6, 11, 12]  # of those, the positions (shifted)
+_PLACED = np.zeros((13, 1))  # of those, the positions (shifted)
+_PLACED[[0, 3, 6, 11, 12]] = 1.0
 
 
 def rotation_vector(r: np.ndarray) -> np.ndarray:
