@@ -185,9 +185,18 @@ class InverseDynamicsQP:
         # (r @ edge_moments).reshape(3, 4).
         self.edge_moments = np.stack([(skew(u) @ self.edges).ravel() for u in np.eye(3)])
         per_foot = CORNERS_PER_FOOT * EDGES
-        self._force_rows = np.zeros((2, self.n))  # the total normal force under each sole
+        self._edges_per_foot = np.tile(self.edges, (1, CORNERS_PER_FOOT))  # (3, 16)
+        force_rows = np.zeros((2, self.n))  # the total normal force under each sole (every edge has n.e = 1)
         for foot in (0, 1):
-            self._force_rows[foot, self.nv + foot * per_foot : self.nv + (foot + 1) * per_foot] = 1.0
+            force_rows[foot, self.nv + foot * per_foot : self.nv + (foot + 1) * per_foot] = 1.0
+        self._force_blocks = {  # by (right, left) planted: at least min_foot_force_n under each planted sole
+            both: (
+                force_rows[[f for f in (0, 1) if both[f]]],
+                np.full(sum(both), config.min_foot_force_n),
+                np.full(sum(both), BIG),
+            )  # fmt: skip
+            for both in ((True, True), (True, False), (False, True))
+        }
         # x's bounds by (right, left) planted: qacc free, beta >= 0, and = 0 under a swing foot.
         self._bounds = {
             both: (
@@ -296,10 +305,7 @@ class InverseDynamicsQP:
             arms = corner_pos[CORNERS_PER_FOOT * foot : CORNERS_PER_FOOT * (foot + 1)] - centre
             moments = (arms @ self.edge_moments).reshape(CORNERS_PER_FOOT, 3, EDGES).transpose(1, 0, 2)
             cols = slice(nv + foot * per_foot, nv + (foot + 1) * per_foot)
-            dyn[:, cols] = -(
-                np.tile(j[0:3].T @ self.edges, (1, CORNERS_PER_FOOT))
-                + j[3:6].T @ moments.reshape(3, per_foot)
-            )
+            dyn[:, cols] = -(j[0:3].T @ self._edges_per_foot + j[3:6].T @ moments.reshape(3, per_foot))
             foot_rows.append(j)
             foot_b.append(-cfg.foot_damping_per_s * (j @ d.qvel[dofs]) - jdq)
         a_eq = np.zeros((6 + 6 * len(foot_rows), self.n))
@@ -312,9 +318,7 @@ class InverseDynamicsQP:
         blocks = {"torque": (dyn[6:], -self.limits - h[6:], self.limits - h[6:])}
         both = (bool(planted[0]), bool(planted[1]))
         if any(both):
-            k = sum(both)
-            rows = self._force_rows[[f for f in (0, 1) if both[f]]]  # every edge has n.e = 1
-            blocks["force"] = (rows, np.full(k, cfg.min_foot_force_n), np.full(k, BIG))
+            blocks["force"] = self._force_blocks[both]
         if capture and all(planted):
             blocks["capture"] = self._capture_rows(d, corner_pos)
         clear = self._obstacle_rows(d)
@@ -379,7 +383,7 @@ class InverseDynamicsQP:
             status = "torque limits dropped"
         qacc, beta = x[:nv], x[nv:]
         wrench = dyn @ x + h  # M qacc + h - Jc^T E beta: the root's 6 (0: no external force), the torques
-        tau = np.clip(wrench[6:], -self.limits, self.limits)
+        tau = np.minimum(np.maximum(wrench[6:], -self.limits), self.limits)
         forces = (self.e_block @ beta).reshape(8, 3)
         return Solution(qacc, beta, tau, forces, corner_pos, status, wrench[0:6])
 
