@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import bpy
 import numpy as np
+from mathutils import Matrix
 
 from . import keys, pose_math, rig, scene_parts
 
@@ -34,6 +35,7 @@ class CharacterTarget:
     bone_map: str = "MIXAMO"
     custom_map: dict[str, str] | None = None
     rest_facing: tuple[float, float, float] = (0.0, -1.0, 0.0)  # the user rig's forward in world, rest pose
+    fit: bool = True  # fit the rig's proportions (`bone_channels`); False: the body's joint angles exactly
 
 
 @dataclass
@@ -44,6 +46,7 @@ class BakeResult:
     n_keys: int
     seconds: float
     objects: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)  # what the user should know about this bake
 
 
 def frames_of(times: np.ndarray, t0: float, fps: float, frame_start: int) -> np.ndarray:
@@ -123,7 +126,13 @@ def _object_frame(obj: bpy.types.Object) -> tuple[np.ndarray, np.ndarray, float]
 
 
 def bone_channels(
-    rec, player: int, arm: bpy.types.Object, bone_map: dict[str, str], facing: np.ndarray
+    rec,
+    player: int,
+    arm: bpy.types.Object,
+    bone_map: dict[str, str],
+    facing: np.ndarray,
+    fit: bool = False,
+    starts: dict[str, np.ndarray] | None = None,
 ) -> dict:
     """Pose-bone channels that put each mapped bone where its body is: {bone: (quats (T, 4), loc or None)}.
 
@@ -132,9 +141,179 @@ def bone_channels(
     segment onto the bone's rest direction (identity for the built-in rig; a T-posed arm for others).
     Channels are relative to the rest bone and to the nearest mapped ancestor's pose; unmapped bones
     in between keep their rest pose. Only the pelvis's bone gets location keys.
+
+    `fit` (a user's rig, whose proportions are not the simulated body's): the pelvis's height is
+    retargeted so that the rig's feet stand where its rest pose has them (`floor_map`), and each
+    limb reaches (`reach`): the wrists to the body's wrists, the ankles to the body's ankles at the rig's
+    own ankle height, so the paddle in the rig's hand is where the body's was and planted feet stay put.
+    The limbs start where the rig's rest offsets carry them from their mapped ancestors; `starts` (body
+    -> (T, 3) armature-space offsets) corrects that where the rig moves them otherwise (Rigify's shoulders
+    ride its spine chain), and is filled with the estimates when given empty (`fit_limbs`).
     """
     idx = rig.body_index(rec.meta["players"][player]["body_names"])
     rot_w, trans_w, scale_w = _object_frame(arm)
+    bones = arm.data.bones
+    constants, rest_rot, rest_head = bone_constants(rec, player, arm, bone_map, facing)
+    world_rot = pose_math.quat_to_matrix(rec.body_quat[player])  # (T, B, 3, 3)
+    arm_rot = {body: rot_w.T @ world_rot[:, idx[body]] @ constants[body] for body in bone_map}
+
+    def to_armature(world: np.ndarray) -> np.ndarray:
+        return (world - trans_w) @ rot_w / scale_w
+
+    pelvis = rec.body_pos[player, :, idx["pelvis"]].copy()
+    if fit:
+        lift = floor_map(rec, player, arm, bone_map)
+        pelvis[:, 2] = lift(pelvis[:, 2])
+        heads = {"pelvis": to_armature(pelvis)}
+        for body in rig.BODY_NAMES[1:]:  # parents first: each mapped bone's head carried by its ancestor
+            ancestor = _mapped_ancestor(bones[bone_map[body]], bone_map) if body in bone_map else None
+            if ancestor is not None and ancestor in heads:
+                offset = rest_rot[ancestor].T @ (rest_head[body] - rest_head[ancestor])
+                heads[body] = heads[ancestor] + arm_rot[ancestor] @ offset
+        for upper, lower, end in LIMBS:
+            if not all(b in heads for b in (upper, lower, end)):
+                continue
+            if _mapped_ancestor(bones[bone_map[end]], bone_map) != lower:
+                continue
+            if _mapped_ancestor(bones[bone_map[lower]], bone_map) != upper:
+                continue
+            if starts is not None:
+                if upper in starts:
+                    heads[upper] = heads[upper] + starts[upper]
+                else:
+                    starts[upper] = heads[upper].copy()  # the estimate, for the caller to correct
+            goal = rec.body_pos[player, :, idx[end]].copy()
+            if end.endswith("foot"):
+                goal[:, 2] = lift(goal[:, 2])
+            reach(arm_rot, rest_rot, rest_head, heads, (upper, lower, end), to_armature(goal))
+    out = {}
+    for body, bone in bone_map.items():
+        ancestor = _mapped_ancestor(bones[bone], bone_map)
+        if ancestor is None:
+            basis = rest_rot[body].T @ arm_rot[body]
+        else:
+            basis = (
+                rest_rot[body].T @ rest_rot[ancestor] @ np.swapaxes(arm_rot[ancestor], -1, -2) @ arm_rot[body]
+            )
+        loc = None
+        if body == "pelvis":
+            loc = (to_armature(pelvis) - rest_head[body]) @ rest_rot[body]
+        out[bone] = (pose_math.continuous(pose_math.matrix_to_quat(basis)), loc)
+    return out
+
+
+def fit_limbs(scene: bpy.types.Scene, bag, rec, player: int, arm: bpy.types.Object, bone_map: dict[str, str],
+              facing: np.ndarray, to_frame) -> None:  # fmt: skip
+    """After a fitted bake of `arm` (its keys in `bag`): where the rig itself puts each limb's first bone
+    (evaluated at the player's hits and at both ends, ~15 ms each on a generated Rigify rig) against the
+    rest-offset estimate `bone_channels` reached from, and the limbs' keys again from the corrected
+    starts (offsets interpolated between those instants): at a hit the wrist is on the body's."""
+    estimate: dict[str, np.ndarray] = {}
+    bone_channels(rec, player, arm, bone_map, facing, True, estimate)
+    if not estimate:
+        return
+    hits = [e["t"] for e in rec.events if e["kind"] == "hit" and e.get("player") == player]
+    times = np.unique(np.clip([rec.time[0], *hits, rec.time[-1]], rec.time[0], rec.time[-1]))
+    samples = np.searchsorted(rec.time, times).clip(0, rec.n_frames - 1)
+    current = (scene.frame_current, scene.frame_subframe)
+    arm.update_tag(refresh={"OBJECT", "DATA", "TIME"})  # the keys just written, evaluated
+    bpy.context.view_layer.update()
+    measured = {body: [] for body in estimate}
+    for k in samples:
+        frame = float(to_frame(rec.time[k]))
+        scene.frame_set(int(np.floor(frame)), subframe=frame - np.floor(frame))
+        for body in estimate:
+            measured[body].append(np.array(arm.pose.bones[bone_map[body]].head) - estimate[body][k])
+    scene.frame_set(current[0], subframe=current[1])
+    starts = {
+        body: np.stack([np.interp(rec.time, rec.time[samples], np.array(m)[:, i]) for i in range(3)], axis=1)
+        for body, m in measured.items()
+    }
+    channels = bone_channels(rec, player, arm, bone_map, facing, True, starts)
+    limb_bodies = {b for chain in LIMBS for b in chain if chain[0] in starts}
+    for body in limb_bodies:
+        bone = bone_map[body]
+        quats = channels[bone][0]
+        for i in range(4):
+            fc = bag.fcurves.find(f'pose.bones["{bone}"].rotation_quaternion', index=i)
+            co = np.empty(2 * len(fc.keyframe_points), dtype=np.float32)
+            fc.keyframe_points.foreach_get("co", co)
+            co[1::2] = quats[:, i]
+            fc.keyframe_points.foreach_set("co", co)
+            fc.update()
+
+
+LIMBS = (  # (upper, lower, end): the two-bone chains `reach` fits
+    ("right_upper_arm", "right_lower_arm", "right_hand"),
+    ("left_upper_arm", "left_lower_arm", "left_hand"),
+    ("right_thigh", "right_shin", "right_foot"),
+    ("left_thigh", "left_shin", "left_foot"),
+)
+
+
+def reach(arm_rot: dict, rest_rot: dict, rest_head: dict, heads: dict, chain: tuple[str, str, str],
+          goal: np.ndarray) -> None:  # fmt: skip
+    """Turn a limb's two bones (armature-space rotations `arm_rot`, in place) so that the end bone's head
+    reaches `goal` (T, 3): the elbow (knee) stays in the plane the posed limb had, at the rig's own bone
+    lengths (law of cosines); a goal out of reach gets the limb straight toward it. The end bone keeps its
+    rotation (the hand's, the paddle's face)."""
+    upper, lower, end = chain
+    seg1 = rest_rot[upper].T @ (rest_head[lower] - rest_head[upper])  # in the upper bone's frame
+    seg2 = rest_rot[lower].T @ (rest_head[end] - rest_head[lower])
+    l1, l2 = float(np.linalg.norm(seg1)), float(np.linalg.norm(seg2))
+    start = heads[upper]
+    elbow_now = start + arm_rot[upper] @ seg1
+    to_goal = goal - start
+    dist = np.linalg.norm(to_goal, axis=1)
+    u = to_goal / np.maximum(dist, 1e-9)[:, None]
+    d = np.clip(dist, abs(l1 - l2) + 1e-6, l1 + l2 - 1e-6)
+    bend = elbow_now - start
+    v = bend - np.sum(bend * u, axis=1)[:, None] * u  # toward the posed elbow, square to the reach
+    v_len = np.linalg.norm(v, axis=1)
+    v = v / np.maximum(v_len, 1e-9)[:, None]
+    cos_a = np.clip((l1 * l1 + d * d - l2 * l2) / (2 * l1 * d), -1.0, 1.0)
+    elbow = start + l1 * (cos_a[:, None] * u + np.sqrt(1 - cos_a * cos_a)[:, None] * v)
+    turn1 = pose_math.swings(elbow_now - start, elbow - start)
+    arm_rot[upper] = turn1 @ arm_rot[upper]
+    wrist_dir = np.einsum("tij,tj->ti", turn1, arm_rot[lower] @ seg2)
+    turn2 = pose_math.swings(wrist_dir, (start + d[:, None] * u) - elbow)
+    arm_rot[lower] = turn2 @ turn1 @ arm_rot[lower]
+    heads[lower] = elbow
+
+
+def _leg_length(heads: dict[str, np.ndarray], side: str) -> float:
+    thigh, shin, foot = (heads[f"{side}_{part}"] for part in ("thigh", "shin", "foot"))
+    return float(np.linalg.norm(shin - thigh) + np.linalg.norm(foot - shin))
+
+
+def floor_map(rec, player: int, arm: bpy.types.Object, bone_map: dict[str, str]):
+    """The heights of a rig with other legs, as a map of the body's heights: z -> a_rig + k (z - a_sim),
+    k the rig's leg length over the body's (hip to knee to ankle, rest pose; the mean of both legs), a_rig
+    the rig's rest ankle height (the lower foot bone's head) and a_sim the body's ankle height standing
+    in its first sample. Applied to the pelvis, the same joint angles put the rig's ankle at its rest
+    height wherever the body's ankle is on the floor, and lift it k times as far where the body lifts a
+    foot; applied to the ankles, it is where they go. Without both legs mapped: the identity."""
+    legs = [f"{side}_{part}" for side in ("right", "left") for part in ("thigh", "shin", "foot")]
+    if not all(b in bone_map for b in legs):
+        return lambda z: np.asarray(z, float)
+    idx = rig.body_index(rec.meta["players"][player]["body_names"])
+    world = np.array(arm.matrix_world)
+    rig_heads = {b: (world @ np.append(np.array(arm.data.bones[bone_map[b]].matrix_local)[:3, 3], 1.0))[:3]
+                 for b in legs}  # fmt: skip
+    sim_heads = rig.zero_pose(rec, player).heads
+    k = sum(_leg_length(rig_heads, s) for s in ("right", "left")) / sum(
+        _leg_length(sim_heads, s) for s in ("right", "left")
+    )
+    a_rig = min(float(rig_heads["right_foot"][2]), float(rig_heads["left_foot"][2]))
+    a_sim = min(float(rec.body_pos[player, 0, idx[f]][2]) for f in ("right_foot", "left_foot"))
+    return lambda z: a_rig + k * (np.asarray(z, float) - a_sim)
+
+
+def bone_constants(rec, player: int, arm: bpy.types.Object, bone_map: dict[str, str], facing: np.ndarray):
+    """Per mapped body the constant C of `bone_channels` (the bone's world rotation is the body's times C:
+    C = B0^-1 S^-1 R_rest in world axes), and the bones' rest rotations and heads (armature space)."""
+    idx = rig.body_index(rec.meta["players"][player]["body_names"])
+    rot_w = _object_frame(arm)[0]
     bones = arm.data.bones
     rest_rot = {}
     rest_head = {}
@@ -157,26 +336,45 @@ def bone_channels(
             swings[body] = pose_math.swing(facing @ seg, bone_dir)
         else:
             swings[body] = swings[rig.PARENTS[body]]
-    world_rot = pose_math.quat_to_matrix(rec.body_quat[player])  # (T, B, 3, 3)
-    arm_rot: dict[str, np.ndarray] = {}
-    for body in bone_map:
-        constant = facing.T @ swings[body].T @ rot_w @ rest_rot[body]
-        arm_rot[body] = rot_w.T @ world_rot[:, idx[body]] @ constant
-    out = {}
-    for body, bone in bone_map.items():
-        ancestor = _mapped_ancestor(bones[bone], bone_map)
-        if ancestor is None:
-            basis = rest_rot[body].T @ arm_rot[body]
-        else:
-            basis = (
-                rest_rot[body].T @ rest_rot[ancestor] @ np.swapaxes(arm_rot[ancestor], -1, -2) @ arm_rot[body]
-            )
-        loc = None
-        if body == "pelvis":
-            head = (rec.body_pos[player, :, idx["pelvis"]] - trans_w) @ rot_w / scale_w
-            loc = (head - rest_head[body]) @ rest_rot[body]
-        out[bone] = (pose_math.continuous(pose_math.matrix_to_quat(basis)), loc)
-    return out
+    constants = {body: facing.T @ swings[body].T @ rot_w @ rest_rot[body] for body in bone_map}
+    return constants, rest_rot, rest_head
+
+
+HAND_CONSTRAINT = "TT Hand"  # the Child Of that carries a paddle in a user rig's hand
+
+
+def grip(rec, player: int) -> tuple[np.ndarray, np.ndarray]:
+    """The paddle in the playing hand's frame, as the simulation holds it (rotation, translation): the
+    blade is fixed in the hand, so the first sample gives it."""
+    idx = rig.body_index(rec.meta["players"][player]["body_names"])
+    hand = idx[f"{rec.meta['players'][player]['handedness']}_hand"]
+    r_h = pose_math.quat_to_matrix(rec.body_quat[player, 0, hand])
+    r_p = pose_math.quat_to_matrix(rec.paddle_quat[player, 0])
+    return r_h.T @ r_p, r_h.T @ (rec.paddle_pos[player, 0] - rec.body_pos[player, 0, hand])
+
+
+def carry_paddle(paddle: bpy.types.Object, arm: bpy.types.Object, bone: str, rot: np.ndarray,
+                 offset: np.ndarray) -> None:  # fmt: skip
+    """Put `paddle` in the hand bone `bone` of `arm` (a Child Of without scale), `rot` and `offset` its
+    pose in the bone's frame (world units): it then stays in that rig's hand whatever the rig's size."""
+    con = paddle.constraints.get(HAND_CONSTRAINT) or paddle.constraints.new("CHILD_OF")
+    con.name = HAND_CONSTRAINT
+    con.target, con.subtarget = arm, bone
+    con.use_scale_x = con.use_scale_y = con.use_scale_z = False
+    con.inverse_matrix = Matrix.Identity(4)
+    anim = paddle.animation_data
+    if anim is not None and anim.action is not None and anim.action.get(keys.BAKE_TAG):
+        anim.action = None  # the world keys of an earlier bake
+    paddle.rotation_mode = "QUATERNION"
+    paddle.location = offset.tolist()
+    paddle.rotation_quaternion = pose_math.matrix_to_quat(rot).tolist()
+
+
+def release_paddle(paddle: bpy.types.Object) -> None:
+    """Undo `carry_paddle` (the paddle keyed in world space again)."""
+    con = paddle.constraints.get(HAND_CONSTRAINT)
+    if con is not None:
+        paddle.constraints.remove(con)
 
 
 def _mapped_ancestor(bone: bpy.types.Bone, bone_map: dict[str, str]) -> str | None:
@@ -339,6 +537,10 @@ def bake(
     )
     targets += paddles
     rigs: dict[int, tuple[bpy.types.Object, dict[str, str], np.ndarray]] = {}
+    switches: dict[int, dict[str, dict[str, float]]] = {}  # per player: rig controls held (rig.SWITCHES)
+    carriers: dict[int, tuple] = {}  # per player on a user rig: its paddle carried by the hand bone
+    user_rigs: set[int] = set()  # players whose user rig is fitted to the body (`bone_channels`)
+    warnings: list[str] = []
     for p, info in enumerate(rec.meta["players"] if "players" in parts else ()):
         builtin = scene_parts.find(scene, f"rig_{p}")
         target = characters.get(p)
@@ -354,6 +556,18 @@ def bake(
             bone_map = rig.resolve_bone_map(arm, target.bone_map, target.custom_map)
             facing = rig.facing_matrix(np.asarray(target.rest_facing))
             keys.keep_user_action(arm)
+            if target.fit:
+                user_rigs.add(p)
+            warnings += _rig_warnings(p, arm, bone_map, float(info["height_m"]))
+            if not target.custom_map:
+                switches[p] = {
+                    b: v for b, v in rig.SWITCHES.get(target.bone_map, {}).items() if b in arm.pose.bones
+                }
+            hand = f"{info['handedness']}_hand"
+            if hand in bone_map:
+                rot, offset = grip(rec, p)
+                constant = bone_constants(rec, p, arm, bone_map, facing)[0][hand]
+                carriers[p] = (arm, bone_map[hand], constant.T @ rot, constant.T @ offset)
         else:
             arm = _builtin_rig(scene, rec, p)
             bone_map = dict(rig.BONE_MAPS["BUILTIN"])
@@ -370,6 +584,11 @@ def bake(
         writer.curves(bag, "location", to_frame(t), pos, group="Ball")
         writer.curves(bag, "rotation_quaternion", to_frame(t), quat, group="Ball")
     for p, obj in enumerate(paddles):
+        carrier = carriers.get(p)
+        if carrier is not None:  # in a user rig's hand: no world keys
+            carry_paddle(obj, *carrier)
+            continue
+        release_paddle(obj)
         bag = writer.bind(obj)
         t, pos, quat = paddle_keys(rec, p, MIN_KEY_GAP_FRAMES / fps)
         writer.curves(bag, "location", to_frame(t), pos, group="Paddle")
@@ -380,11 +599,19 @@ def bake(
             if pb.name in bone_map.values():
                 pb.rotation_mode = "QUATERNION"
         bag = writer.bind(arm)
-        for bone, (quats, loc) in bone_channels(rec, p, arm, bone_map, facing).items():
+        fit = p in user_rigs  # the built-in rig is the body itself
+        for bone, (quats, loc) in bone_channels(rec, p, arm, bone_map, facing, fit).items():
             path = f'pose.bones["{bone}"]'
             writer.curves(bag, f"{path}.rotation_quaternion", frames, quats, group=bone)
             if loc is not None:
                 writer.curves(bag, f"{path}.location", frames, loc, group=bone)
+        for bone, props in switches.get(p, {}).items():
+            for prop, value in props.items():  # held over the whole bake (and set now)
+                arm.pose.bones[bone][prop] = value
+                writer.curves(bag, f'pose.bones["{bone}"]["{prop}"]', frames[[0, -1]], np.full(2, value),
+                              "CONSTANT", group=bone)  # fmt: skip
+        if fit:
+            fit_limbs(scene, bag, rec, p, arm, bone_map, facing, to_frame)
     if "score" in parts:
         _bake_score(scene, writer, rec, to_frame)
     if "markers" in parts:
@@ -395,5 +622,32 @@ def bake(
         scene.frame_start, scene.frame_end = first, last
     scene["tts_fps"] = fps
     return BakeResult(
-        writer.action, first, last, writer.n_keys, time.perf_counter() - t_start, [o.name for o in targets]
+        writer.action,
+        first,
+        last,
+        writer.n_keys,
+        time.perf_counter() - t_start,
+        [o.name for o in targets],
+        warnings,
     )
+
+
+HEIGHT_TOLERANCE = 0.04  # a rig this much taller or shorter than the simulated body gets a warning
+
+
+def _rig_warnings(
+    player: int, arm: bpy.types.Object, bone_map: dict[str, str], body_height_m: float
+) -> list[str]:
+    """What a user rig's bake will not do well: bodies its map leaves out (they keep their rest pose),
+    and a rig of another height than the simulated body (its hands then miss the ball the body hit)."""
+    out = []
+    left_out = [b for b in rig.BODY_NAMES if b not in bone_map]
+    if left_out:
+        out.append(f"player {player}: the bone map leaves out {', '.join(left_out)} (they stay at rest)")
+    height = rig.rig_height(arm)
+    if abs(height - body_height_m) > HEIGHT_TOLERANCE * body_height_m:
+        out.append(
+            f"player {player}: {arm.name!r} is {height:.2f} m tall and the simulated player {body_height_m:.2f} m: "
+            "its hands miss the simulated ball; use Height from Rig, then Simulate again"
+        )
+    return out

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import bpy
 
-from . import bake, cameras, prefs, props, scene_parts, shots, worker
+from . import bake, cameras, prefs, props, rig, scene_parts, shots, worker
 from .backend import ensure_sim_backend, load_recording
 
 
@@ -36,7 +36,9 @@ def character_targets(settings: props.TTS_Settings) -> dict[int, bake.CharacterT
                 raise ValueError(
                     f"player {i}: bone map text {player.custom_map.name!r} is not JSON: {e}"
                 ) from None
-        out[i] = bake.CharacterTarget(player.rig, player.bone_map, custom, props.FACINGS[player.rest_facing])
+        out[i] = bake.CharacterTarget(
+            player.rig, player.bone_map, custom, props.FACINGS[player.rest_facing], player.fit_rig
+        )
     return out
 
 
@@ -106,7 +108,36 @@ class TABLETENNIS_OT_bake(bpy.types.Operator):
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
         settings.status = f"Baked {result.n_keys} keys, frames {result.frame_start}-{result.frame_end} in {result.seconds:.2f} s"
-        self.report({"INFO"}, settings.status)
+        if result.warnings:
+            settings.status += "; " + "; ".join(result.warnings)
+        self.report({"WARNING"} if result.warnings else {"INFO"}, settings.status)
+        return {"FINISHED"}
+
+
+class TABLETENNIS_OT_height_from_rig(bpy.types.Operator):
+    """Set the simulated player's height to the chosen rig's (so that its hands meet the ball the simulated hands hit); simulate again after it"""
+
+    bl_idname = "tabletennis.height_from_rig"
+    bl_label = "Height from Rig"
+    bl_options = {"REGISTER", "UNDO"}
+
+    player: bpy.props.IntProperty(name="Player", description="Which player", default=0, min=0, max=1)
+
+    def execute(self, context):
+        player = (context.scene.tabletennis.player_0, context.scene.tabletennis.player_1)[self.player]
+        if player.rig is None:
+            self.report({"WARNING"}, f"Player {self.player} has no rig")
+            return {"CANCELLED"}
+        height = rig.rig_height(player.rig)
+        lo, hi = props.HEIGHT_RANGE_M
+        if not lo <= height <= hi:
+            self.report(
+                {"ERROR"},
+                f"{player.rig.name!r} is {height:.2f} m tall: the simulated player can be {lo}-{hi} m",
+            )
+            return {"CANCELLED"}
+        player.height_m = height
+        self.report({"INFO"}, f"Player {self.player}: {height:.3f} m, the height of {player.rig.name!r}")
         return {"FINISHED"}
 
 
@@ -271,6 +302,7 @@ CLASSES = (
     TABLETENNIS_OT_create_arena,
     TABLETENNIS_OT_simulate,
     TABLETENNIS_OT_bake,
+    TABLETENNIS_OT_height_from_rig,
     TABLETENNIS_OT_shot_add,
     TABLETENNIS_OT_shot_remove,
     TABLETENNIS_OT_shot_place_target,

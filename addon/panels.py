@@ -80,10 +80,12 @@ class TABLETENNIS_PT_players(_Panel, bpy.types.Panel):
                     box.prop(player, "controller_path")
                 box.prop(player, "rig")
                 if player.rig is not None:
+                    box.operator("tabletennis.height_from_rig").player = i
                     box.prop(player, "bone_map")
                     if player.bone_map == "CUSTOM":
                         box.prop(player, "custom_map")
                     box.prop(player, "rest_facing")
+                    box.prop(player, "fit_rig")
 
 
 class TABLETENNIS_UL_shots(bpy.types.UIList):

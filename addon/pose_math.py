@@ -82,6 +82,21 @@ def swing(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.eye(3) + vx + vx @ vx / (1 + c)
 
 
+def swings(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(T, 3, 3) the smallest rotations taking directions a[t] onto b[t] (T, 3); opposite directions get
+    half a turn about an axis square to a."""
+    a = np.asarray(a, float) / np.linalg.norm(a, axis=-1, keepdims=True)
+    b = np.asarray(b, float) / np.linalg.norm(b, axis=-1, keepdims=True)
+    v, c = np.cross(a, b), np.sum(a * b, axis=-1)
+    vx = np.zeros(a.shape[:-1] + (3, 3))
+    vx[..., 0, 1], vx[..., 0, 2], vx[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    vx[..., 1, 0], vx[..., 2, 0], vx[..., 2, 1] = v[..., 2], -v[..., 1], v[..., 0]
+    out = np.eye(3) + vx + (vx @ vx) / np.maximum(1 + c, 1e-12)[..., None, None]
+    for i in np.flatnonzero(c < -1 + 1e-9):
+        out[i] = swing(a[i], b[i])
+    return out
+
+
 def lerp_quat(q0: np.ndarray, q1: np.ndarray, u: float) -> np.ndarray:
     """Normalised linear interpolation from q0 to q1 (taking the short way)."""
     q1 = q1 if np.dot(q0, q1) >= 0 else -q1

@@ -59,6 +59,9 @@ def _is_armature(_self, obj: bpy.types.Object) -> bool:
     return obj.type == "ARMATURE" and "tts_role" not in obj
 
 
+HEIGHT_RANGE_M = (1.4, 2.1)  # the humanoid's heights the simulation builds
+
+
 def _is_empty(_self, obj: bpy.types.Object) -> bool:
     return obj.type == "EMPTY"
 
@@ -89,8 +92,8 @@ class TTS_PlayerSettings(bpy.types.PropertyGroup):
         name="Height",
         description="Sole-to-head-top height of a humanoid, in metres",
         default=1.75,
-        min=1.4,
-        max=2.1,
+        min=HEIGHT_RANGE_M[0],
+        max=HEIGHT_RANGE_M[1],
         unit="LENGTH",
     )
     controller: EnumProperty(
@@ -132,7 +135,7 @@ class TTS_PlayerSettings(bpy.types.PropertyGroup):
             (
                 "RIGIFY",
                 "Rigify (FK)",
-                "torso, chest, neck, upper_arm_fk.R, ... (the FK controls, never DEF- bones)",
+                "torso, spine_fk.002, neck, upper_arm_fk.R, ... (the FK controls, never DEF- bones; limbs switched to FK)",
             ),
             (
                 "MPFB",
@@ -147,6 +150,15 @@ class TTS_PlayerSettings(bpy.types.PropertyGroup):
         name="Map text",
         description="Text block holding a JSON object {body name: bone name} (bodies as in docs/bodies.md)",
         type=bpy.types.Text,
+    )
+    fit_rig: BoolProperty(
+        name="Fit to rig",
+        description=(
+            "Stand the rig on the floor at its own leg length and reach its wrists and ankles to the simulated "
+            "body's, so the paddle in its hand is where the body's was and planted feet stay put; off: the "
+            "body's joint angles exactly (the rig's own proportions decide where its hands and feet go)"
+        ),
+        default=True,
     )
     rest_facing: EnumProperty(
         name="Rig faces",

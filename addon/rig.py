@@ -106,9 +106,13 @@ BONE_MAPS: dict[str, dict[str, str]] = {
         "left_shin": "mixamorig:LeftLeg",
         "left_foot": "mixamorig:LeftFoot",
     },
+    # The trunk on Rigify's FK spine (`spine_fk.002`, pivoting at the mid spine as the body's abdomen
+    # does), not its `chest` control: `chest` reaches the shoulders through MCH bones that copy half of
+    # its turn each, so keyed on it the shoulders ended 1-6 cm (at a hit 17 cm) from where a rigid
+    # chain puts them and the arms' fit missed the wrists.
     "RIGIFY": {
         "pelvis": "torso",
-        "torso": "chest",
+        "torso": "spine_fk.002",
         "head": "neck",
         "right_upper_arm": "upper_arm_fk.R",
         "right_lower_arm": "forearm_fk.R",
@@ -140,6 +144,18 @@ BONE_MAPS: dict[str, dict[str, str]] = {
         "left_thigh": "thigh_l",
         "left_shin": "calf_l",
         "left_foot": "foot_l",
+    },
+}
+# Controls a map's bones need set to follow the baked FK chain: {map: {pose bone: {property: value}}}.
+# Rigify's limbs start in IK (its `IK_FK` slider at 0 on each limb's parent control): with the FK bones
+# keyed but the switch left there, the arms and legs stayed stretched toward the IK controls (the rig's
+# hand a median 1.0 m from the simulated one). The bake keys these, so the switch holds in the Action.
+# Its neck also follows the torso control by half (`neck_follow` 0.5): held at 0, the neck and head ride
+# the spine as the body's head rides its torso.
+SWITCHES: dict[str, dict[str, dict[str, float]]] = {
+    "RIGIFY": {
+        **{f"{limb}_parent.{side}": {"IK_FK": 1.0} for limb in ("upper_arm", "thigh") for side in ("L", "R")},
+        "torso": {"neck_follow": 0.0, "head_follow": 0.0},
     },
 }
 # Mixamo exports prefix bones with "mixamorig:" or "mixamorig<N>:"; accept either spelling.
@@ -304,6 +320,22 @@ def _body_mesh(name: str, rest: BodyRest) -> bpy.types.Mesh:
     for poly in mesh.polygons:
         poly.use_smooth = True
     return mesh
+
+
+def rig_height(arm: bpy.types.Object) -> float:
+    """A character's sole-to-head-top height in its rest pose (world units): the vertical extent of the
+    meshes the armature deforms (its children and any mesh with an Armature modifier on it), or without
+    any, of its bones (a head bone's tail is the top of the head in Rigify, Mixamo's HeadTop_End ...)."""
+    meshes = [
+        o for o in bpy.data.objects
+        if o.type == "MESH" and (o.parent == arm or any(m.type == "ARMATURE" and m.object == arm for m in o.modifiers))
+    ]  # fmt: skip
+    if meshes:
+        zs = [(o.matrix_world @ Vector(c)).z for o in meshes for c in o.bound_box]
+    else:
+        mw = arm.matrix_world
+        zs = [(mw @ p).z for b in arm.data.bones for p in (b.head_local, b.tail_local)]
+    return float(max(zs) - min(zs))
 
 
 def resolve_bone_map(

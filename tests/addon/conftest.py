@@ -105,3 +105,25 @@ def rally_recording(installed: Path, tmp_path_factory) -> Path:
     bpy.ops.wm.read_homefile(use_empty=True)
     path = tmp_path_factory.mktemp("rec") / "rally.npz"
     return simulate_file(bpy.context.scene, path, points=2, seed=2)
+
+
+_EXIT_STATUS: list[int] = []
+
+
+def pytest_sessionfinish(session, exitstatus) -> None:
+    _EXIT_STATUS.append(int(exitstatus))
+
+
+def pytest_unconfigure(config) -> None:
+    """Blender 4.2's bpy module crashes (SIGSEGV) at interpreter exit once its bundled Rigify has been
+    enabled (measured: a bare script that only enables it exits with 139; 5.0 and 5.3 exit cleanly). The
+    Rigify tests run there too, so under 4.2 the session ends here, after pytest has reported and written
+    its XML, with pytest's own exit status."""
+    if importlib.util.find_spec("bpy") is None or bpy.app.version >= (4, 3, 0):
+        return
+    import addon_utils
+
+    if "rigify" in {m.__name__ for m in addon_utils.modules() if addon_utils.check(m.__name__)[1]}:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_EXIT_STATUS[-1] if _EXIT_STATUS else 1)

@@ -83,6 +83,7 @@ def test_clip_through_the_bone_map_of_a_user_rig(scene, humanoid_recording: Path
     arm = user_rig(scene)
     s = scene.tabletennis
     s.player_0.rig, s.player_0.bone_map, s.player_0.rest_facing = arm, "MIXAMO", "-Y"
+    s.player_0.fit_rig = False  # the body's joint angles exactly (fitted, the rig's limbs reach instead)
     s.player_0.height_m = rec.meta["players"][0]["height_m"]
     _bake(scene, humanoid_recording)
     out = tmp_path / "footwork.npz"

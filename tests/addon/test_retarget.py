@@ -1,7 +1,9 @@
 """Baking onto a user's rig through a bone map: a T-posed, Mixamo-named rig with other proportions.
 
-The expected numbers are hand computations from the recording: each mapped limb bone must point
-along its body segment (shoulder -> elbow, ...) and the hips must sit on the recorded pelvis.
+The expected numbers are hand computations from the recording and the rig's bone table: fitted (the
+default), the hips over the recorded pelvis at the height that stands the rig's longer legs on the
+floor, the wrists on the body's wrists and the ankles on the body's ankles at the rig's own ankle
+height; not fitted, each mapped limb bone along its body segment and the hips on the recorded pelvis.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ _BONES = {
     "LeftLeg": ("LeftUpLeg", (0.1, 0, 0.54), (0.1, 0, 0.1)),
     "LeftFoot": ("LeftLeg", (0.1, 0, 0.1), (0.1, -0.15, 0.02)),
 }
+
+
 _SEGMENTS = {  # mapped bone -> (body, child body) whose recorded positions give its direction
     "mixamorig:RightArm": ("right_upper_arm", "right_lower_arm"),
     "mixamorig:RightForeArm": ("right_lower_arm", "right_hand"),
@@ -94,16 +98,79 @@ def user_rig(scene, naming: str = "MIXAMO") -> bpy.types.Object:
     return arm
 
 
-@pytest.mark.parametrize("naming", ["MIXAMO", "MPFB"])
-def test_user_rig_limbs_point_along_the_recorded_segments(scene, humanoid_recording: Path, naming) -> None:
-    rec = load(humanoid_recording)
+def _bake_user_rig(scene, recording: Path, naming: str, fit: bool) -> bpy.types.Object:
     arm = user_rig(scene, naming)
     s = scene.tabletennis
     s.player_0.rig = arm
     s.player_0.bone_map = naming
     s.player_0.rest_facing = "-Y"
-    s.recording_path = str(humanoid_recording)
+    s.player_0.fit_rig = fit
+    s.recording_path = str(recording)
     assert bpy.ops.tabletennis.bake() == {"FINISHED"}, s.status
+    return arm
+
+
+@pytest.mark.parametrize("naming", ["MIXAMO", "MPFB"])
+def test_user_rig_stands_on_the_floor_and_reaches_the_bodys_wrists_and_ankles(
+    scene, humanoid_recording: Path, naming
+) -> None:
+    """The trunk and neck point along the body's; the rig (1.2 x this table's bones, legs 1.06 m against
+    the body's ~0.85) stands on the floor: the hips over the pelvis at the height that puts its ankles
+    where its rest pose has them, its wrists on the body's wrists, its ankles on the body's ankles at its
+    own ankle height, each limb at its own bone lengths."""
+    rec = load(humanoid_recording)
+    arm = _bake_user_rig(scene, humanoid_recording, naming, fit=True)
+    # No built-in body for a player baked onto a user rig.
+    assert not any(o.type == "ARMATURE" and o != arm for o in scene.objects)
+    names = rec.meta["players"][0]["body_names"]
+    pos = rec.body_pos[0]
+
+    def at(body: str, k: int) -> np.ndarray:
+        return pos[k, names.index(body)]
+
+    # By hand from the table above and the recording: leg lengths, the rig's rest ankle height.
+    leg_sim = np.mean([np.linalg.norm(at(f"{s}_shin", 0) - at(f"{s}_thigh", 0)) + np.linalg.norm(at(f"{s}_foot", 0) - at(f"{s}_shin", 0))
+                       for s in ("right", "left")])  # fmt: skip
+    k_leg = 1.2 * (0.44 + 0.44) / leg_sim
+    ankle_rig = 0.0 + 1.2 * 0.1  # the object at z = 0, scaled 1.2; the feet bones' heads at 0.1
+    ankle_sim = min(at("right_foot", 0)[2], at("left_foot", 0)[2])
+    fps = scene.render.fps / scene.render.fps_base
+    for k in range(0, rec.n_frames, 37):
+        frame = 1 + (rec.time[k] - rec.time[0]) * fps
+        scene.frame_set(int(frame), subframe=frame - int(frame))
+
+        def head(name: str) -> np.ndarray:
+            return np.array(arm.matrix_world @ arm.pose.bones[bone_name(name, naming)].head)
+
+        hips = head("Hips")
+        assert np.abs(hips[:2] - at("pelvis", k)[:2]).max() < 1e-4
+        assert hips[2] == pytest.approx(ankle_rig + k_leg * (at("pelvis", k)[2] - ankle_sim), abs=1e-4)
+        for side in ("Right", "Left"):
+            body = side.lower()
+            assert np.abs(head(f"{side}Hand") - at(f"{body}_hand", k)).max() < 1e-4, (side, k)
+            foot = head(f"{side}Foot")
+            assert np.abs(foot[:2] - at(f"{body}_foot", k)[:2]).max() < 1e-4, (side, k)
+            assert foot[2] == pytest.approx(
+                ankle_rig + k_leg * (at(f"{body}_foot", k)[2] - ankle_sim), abs=1e-4
+            )
+        # The trunk bone points along the body's trunk (torso to head), as the pelvis's along pelvis to torso.
+        for bone, (body, child) in (("Spine", ("torso", "head")), ("Hips", ("pelvis", "torso"))):
+            pb = arm.pose.bones[bone_name(bone, naming)]
+            d_bone = np.array(arm.matrix_world @ pb.tail - arm.matrix_world @ pb.head)
+            d_body = at(child, k) - at(body, k)
+            assert np.abs(d_bone / np.linalg.norm(d_bone) - d_body / np.linalg.norm(d_body)).max() < 1e-4, (
+                bone,
+                k,
+            )
+
+
+@pytest.mark.parametrize("naming", ["MIXAMO", "MPFB"])
+def test_unfitted_user_rig_limbs_point_along_the_recorded_segments(
+    scene, humanoid_recording: Path, naming
+) -> None:
+    """With "Fit to rig" off: the body's joint angles exactly, the hips on the recorded pelvis."""
+    rec = load(humanoid_recording)
+    arm = _bake_user_rig(scene, humanoid_recording, naming, fit=False)
     # No built-in body for a player baked onto a user rig.
     assert not any(o.type == "ARMATURE" and o != arm for o in scene.objects)
     names = rec.meta["players"][0]["body_names"]
