@@ -62,8 +62,14 @@ def bake_file(context: bpy.types.Context, path: Path) -> bake.BakeResult:
 
 
 def simulate_problems(settings: props.TTS_Settings) -> list[str]:
-    """What stops a simulation before it starts: unplayable shot targets, strategies not shipped yet."""
-    out = shots.problems(settings)
+    """What stops a simulation before it starts: a setting that is not a number, unplayable shot targets,
+    strategies not shipped yet."""
+    out = props.non_finite(settings, "Simulation settings")
+    for i, player in enumerate((settings.player_0, settings.player_1)):
+        out += props.non_finite(player, f"player {i}")
+    for i, shot in enumerate(settings.shots):
+        out += props.non_finite(shot, f"Shot {i + 1}")
+    out += shots.problems(settings)
     for i, player in enumerate((settings.player_0, settings.player_1)):
         if player.strategy not in props.AVAILABLE_STRATEGIES:
             label = dict((k, n) for k, n, _ in props.STRATEGIES)[player.strategy]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 
 import bpy
@@ -60,6 +61,21 @@ def _is_armature(_self, obj: bpy.types.Object) -> bool:
 
 
 HEIGHT_RANGE_M = (1.4, 2.1)  # the humanoid's heights the simulation builds
+OUTPUT_FLOATS = ("progress",)  # set by the add-on itself
+
+
+def non_finite(group: bpy.types.PropertyGroup, owner: str) -> list[str]:
+    """`owner: <Name> is nan` for each float setting of `group` that is not a finite number (Blender clamps
+    infinities to a property's range but lets NaN through to the simulation)."""
+    out = []
+    for prop in group.bl_rna.properties:
+        if prop.type != "FLOAT" or prop.identifier in OUTPUT_FLOATS:
+            continue
+        value = getattr(group, prop.identifier)
+        values = list(value) if getattr(prop, "is_array", False) else [value]
+        if not all(math.isfinite(v) for v in values):
+            out.append(f"{owner}: {prop.name} is {', '.join(f'{v:g}' for v in values)}; set a number")
+    return out
 
 
 def _is_empty(_self, obj: bpy.types.Object) -> bool:

@@ -103,6 +103,24 @@ def test_learned_strategies_are_refused_until_they_ship(scene, tmp_path: Path) -
     )
 
 
+def test_a_setting_that_is_not_a_number_is_refused_by_name(scene, tmp_path: Path) -> None:
+    """Blender clamps an infinity to a property's range but keeps NaN: each is refused before a run."""
+    s = scene.tabletennis
+    s.recording_path = str(tmp_path / "never.npz")
+    s.rate_hz = float("nan")
+    s.player_0.height_m = float("nan")
+    bpy.ops.tabletennis.shot_add()
+    s.shots[0].target = (float("nan"), 0.2)
+    with pytest.raises(RuntimeError, match="Simulation settings: Rate is nan; set a number") as refused:
+        bpy.ops.tabletennis.simulate()
+    assert "player 0: Height is nan" in str(refused.value) and "Shot 1: Target is nan, 0.2" in str(
+        refused.value
+    )
+    assert not (tmp_path / "never.npz").exists()
+    s.rate_hz, s.player_0.height_m = float("inf"), 1.8  # an infinity is clamped to the range: no refusal
+    assert s.rate_hz == type(s).bl_rna.properties["rate_hz"].hard_max
+
+
 def test_a_missing_controller_bundle_is_refused_by_name(scene, tmp_path: Path) -> None:
     s = scene.tabletennis
     s.player_0.kind = "humanoid"
