@@ -133,6 +133,7 @@ def bone_channels(
     facing: np.ndarray,
     fit: bool = False,
     starts: dict[str, np.ndarray] | None = None,
+    short: dict[str, float] | None = None,
 ) -> dict:
     """Pose-bone channels that put each mapped bone where its body is: {bone: (quats (T, 4), loc or None)}.
 
@@ -148,7 +149,8 @@ def bone_channels(
     own ankle height, so the paddle in the rig's hand is where the body's was and planted feet stay put.
     The limbs start where the rig's rest offsets carry them from their mapped ancestors; `starts` (body
     -> (T, 3) armature-space offsets) corrects that where the rig moves them otherwise (Rigify's shoulders
-    ride its spine chain), and is filled with the estimates when given empty (`fit_limbs`).
+    ride its spine chain), and is filled with the estimates when given empty (`fit_limbs`). `short`, when
+    given, gets per limb end the fraction of samples its goal was out of the rig's reach.
     """
     idx = rig.body_index(rec.meta["players"][player]["body_names"])
     rot_w, trans_w, scale_w = _object_frame(arm)
@@ -185,7 +187,9 @@ def bone_channels(
             goal = rec.body_pos[player, :, idx[end]].copy()
             if end.endswith("foot"):
                 goal[:, 2] = lift(goal[:, 2])
-            reach(arm_rot, rest_rot, rest_head, heads, (upper, lower, end), to_armature(goal))
+            missed = reach(arm_rot, rest_rot, rest_head, heads, (upper, lower, end), to_armature(goal))
+            if short is not None:
+                short[end] = missed
     out = {}
     for body, bone in bone_map.items():
         ancestor = _mapped_ancestor(bones[bone], bone_map)
@@ -203,15 +207,16 @@ def bone_channels(
 
 
 def fit_limbs(scene: bpy.types.Scene, bag, rec, player: int, arm: bpy.types.Object, bone_map: dict[str, str],
-              facing: np.ndarray, to_frame) -> None:  # fmt: skip
+              facing: np.ndarray, to_frame) -> dict[str, float]:  # fmt: skip
     """After a fitted bake of `arm` (its keys in `bag`): where the rig itself puts each limb's first bone
     (evaluated at the player's hits and at both ends, ~15 ms each on a generated Rigify rig) against the
     rest-offset estimate `bone_channels` reached from, and the limbs' keys again from the corrected
-    starts (offsets interpolated between those instants): at a hit the wrist is on the body's."""
+    starts (offsets interpolated between those instants): at a hit the wrist is on the body's. Returns,
+    per limb end, the fraction of samples the rig could not reach."""
     estimate: dict[str, np.ndarray] = {}
     bone_channels(rec, player, arm, bone_map, facing, True, estimate)
     if not estimate:
-        return
+        return {}
     hits = [e["t"] for e in rec.events if e["kind"] == "hit" and e.get("player") == player]
     times = np.unique(np.clip([rec.time[0], *hits, rec.time[-1]], rec.time[0], rec.time[-1]))
     samples = np.searchsorted(rec.time, times).clip(0, rec.n_frames - 1)
@@ -229,7 +234,8 @@ def fit_limbs(scene: bpy.types.Scene, bag, rec, player: int, arm: bpy.types.Obje
         body: np.stack([np.interp(rec.time, rec.time[samples], np.array(m)[:, i]) for i in range(3)], axis=1)
         for body, m in measured.items()
     }
-    channels = bone_channels(rec, player, arm, bone_map, facing, True, starts)
+    short: dict[str, float] = {}
+    channels = bone_channels(rec, player, arm, bone_map, facing, True, starts, short)
     limb_bodies = {b for chain in LIMBS for b in chain if chain[0] in starts}
     for body in limb_bodies:
         bone = bone_map[body]
@@ -241,6 +247,7 @@ def fit_limbs(scene: bpy.types.Scene, bag, rec, player: int, arm: bpy.types.Obje
             co[1::2] = quats[:, i]
             fc.keyframe_points.foreach_set("co", co)
             fc.update()
+    return short
 
 
 LIMBS = (  # (upper, lower, end): the two-bone chains `reach` fits
@@ -252,11 +259,12 @@ LIMBS = (  # (upper, lower, end): the two-bone chains `reach` fits
 
 
 def reach(arm_rot: dict, rest_rot: dict, rest_head: dict, heads: dict, chain: tuple[str, str, str],
-          goal: np.ndarray) -> None:  # fmt: skip
+          goal: np.ndarray) -> float:  # fmt: skip
     """Turn a limb's two bones (armature-space rotations `arm_rot`, in place) so that the end bone's head
     reaches `goal` (T, 3): the elbow (knee) stays in the plane the posed limb had, at the rig's own bone
     lengths (law of cosines); a goal out of reach gets the limb straight toward it. The end bone keeps its
-    rotation (the hand's, the paddle's face)."""
+    rotation (the hand's, the paddle's face). Returns the fraction of samples whose goal was out of reach
+    (by more than 5 mm)."""
     upper, lower, end = chain
     seg1 = rest_rot[upper].T @ (rest_head[lower] - rest_head[upper])  # in the upper bone's frame
     seg2 = rest_rot[lower].T @ (rest_head[end] - rest_head[lower])
@@ -279,6 +287,7 @@ def reach(arm_rot: dict, rest_rot: dict, rest_head: dict, heads: dict, chain: tu
     turn2 = pose_math.swings(wrist_dir, (start + d[:, None] * u) - elbow)
     arm_rot[lower] = turn2 @ turn1 @ arm_rot[lower]
     heads[lower] = elbow
+    return float(np.mean(dist > l1 + l2 + 0.005))
 
 
 def _leg_length(heads: dict[str, np.ndarray], side: str) -> float:
@@ -341,6 +350,26 @@ def bone_constants(rec, player: int, arm: bpy.types.Object, bone_map: dict[str, 
 
 
 HAND_CONSTRAINT = "TT Hand"  # the Child Of that carries a paddle in a user rig's hand
+BAKED_RIG = "tts_baked_player"  # on a user's rig the add-on baked: the player
+RIG_SWITCHES_PROP = "tts_switches"  # on it: the switch values it had before (JSON {bone: {prop: value}})
+
+
+def release_rig(arm: bpy.types.Object) -> None:
+    """Give a user's rig back what the add-on took when it baked onto it: its own Action (or none) in
+    place of the bake's, and its IK/FK and follow switches as they were."""
+    anim = arm.animation_data
+    if anim is not None and anim.action is not None and anim.action.get(keys.BAKE_TAG):
+        previous = bpy.data.actions.get(arm.get("tts_previous_action", ""))
+        anim.action = previous
+        if keys.SLOTTED and previous is not None and previous.slots and anim.action_slot is None:
+            anim.action_slot = previous.slots[0]
+    for bone, values in json.loads(arm.get(RIG_SWITCHES_PROP, "{}")).items():
+        if bone in arm.pose.bones:
+            for prop, value in values.items():
+                arm.pose.bones[bone][prop] = value
+    for key in (BAKED_RIG, RIG_SWITCHES_PROP, "tts_previous_action"):
+        if key in arm:
+            del arm[key]
 
 
 def grip(rec, player: int) -> tuple[np.ndarray, np.ndarray]:
@@ -556,9 +585,15 @@ def bake(
             bone_map = rig.resolve_bone_map(arm, target.bone_map, target.custom_map)
             facing = rig.facing_matrix(np.asarray(target.rest_facing))
             keys.keep_user_action(arm)
+            if BAKED_RIG not in arm:  # its switches as the user had them, for `release_rig`
+                arm[RIG_SWITCHES_PROP] = json.dumps({
+                    b: {k: float(arm.pose.bones[b][k]) for k in v if k in arm.pose.bones[b]}
+                    for b, v in rig.SWITCHES.get(target.bone_map, {}).items() if b in arm.pose.bones
+                })  # fmt: skip
+            arm[BAKED_RIG] = p
             if target.fit:
                 user_rigs.add(p)
-            warnings += _rig_warnings(p, arm, bone_map, float(info["height_m"]))
+            warnings += _rig_warnings(p, arm, bone_map, float(info["height_m"]), target.fit)
             if not target.custom_map:
                 switches[p] = {
                     b: v for b, v in rig.SWITCHES.get(target.bone_map, {}).items() if b in arm.pose.bones
@@ -574,6 +609,10 @@ def bake(
             facing = rig.zero_pose(rec, p).facing
         rigs[p] = (arm, bone_map, facing)
         targets.append(arm)
+    if "players" in parts:  # user rigs baked before that no player is baked onto now
+        for obj in scene.objects:
+            if obj.type == "ARMATURE" and BAKED_RIG in obj and all(r[0] != obj for r in rigs.values()):
+                release_rig(obj)
     scores = [o for o in scene_parts.owned(scene) if o.get(scene_parts.ROLE, "").startswith("score_")]
     old_actions = keys.previous_bake_actions(targets + (scores if "score" in parts else []))
 
@@ -611,7 +650,16 @@ def bake(
                 writer.curves(bag, f'pose.bones["{bone}"]["{prop}"]', frames[[0, -1]], np.full(2, value),
                               "CONSTANT", group=bone)  # fmt: skip
         if fit:
-            fit_limbs(scene, bag, rec, p, arm, bone_map, facing, to_frame)
+            short = fit_limbs(scene, bag, rec, p, arm, bone_map, facing, to_frame)
+            far = {end: f for end, f in short.items() if f > 0.01}
+            if far:
+                warnings.append(
+                    f"player {p}: {arm.name!r} cannot reach the simulated body's "
+                    + ", ".join(
+                        f"{end.replace('_', ' ')} in {100 * f:.0f} % of samples" for end, f in far.items()
+                    )
+                    + " (its limbs are shorter): use Height from Rig, then Simulate again"
+                )
     if "score" in parts:
         _bake_score(scene, writer, rec, to_frame)
     if "markers" in parts:
@@ -635,19 +683,20 @@ def bake(
 HEIGHT_TOLERANCE = 0.04  # a rig this much taller or shorter than the simulated body gets a warning
 
 
-def _rig_warnings(
-    player: int, arm: bpy.types.Object, bone_map: dict[str, str], body_height_m: float
-) -> list[str]:
+def _rig_warnings(player: int, arm: bpy.types.Object, bone_map: dict[str, str], body_height_m: float,
+                  fit: bool) -> list[str]:  # fmt: skip
     """What a user rig's bake will not do well: bodies its map leaves out (they keep their rest pose),
-    and a rig of another height than the simulated body (its hands then miss the ball the body hit)."""
+    and unfitted, a rig of another height than the simulated body (its hands then miss the ball the body
+    hit; fitted, its limbs reach the body's hands and feet, and a rig too short to reach them is warned
+    of after the fit)."""
     out = []
     left_out = [b for b in rig.BODY_NAMES if b not in bone_map]
     if left_out:
         out.append(f"player {player}: the bone map leaves out {', '.join(left_out)} (they stay at rest)")
     height = rig.rig_height(arm)
-    if abs(height - body_height_m) > HEIGHT_TOLERANCE * body_height_m:
+    if not fit and abs(height - body_height_m) > HEIGHT_TOLERANCE * body_height_m:
         out.append(
             f"player {player}: {arm.name!r} is {height:.2f} m tall and the simulated player {body_height_m:.2f} m: "
-            "its hands miss the simulated ball; use Height from Rig, then Simulate again"
+            "unfitted, its hands miss the simulated ball; turn on Fit to rig, or use Height from Rig and Simulate again"
         )
     return out

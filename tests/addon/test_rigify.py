@@ -47,8 +47,10 @@ def rigify_recording(installed: Path, tmp_path_factory) -> tuple[Path, float]:
     return path, height
 
 
-def _bake(scene, rec_path: Path) -> bpy.types.Object:
+def _bake(scene, rec_path: Path, own_action: bool = False) -> bpy.types.Object:
     rig = rigify_rig()
+    if own_action:  # the user's own animation on the rig
+        rig.animation_data_create().action = bpy.data.actions.new("user pose")
     s = scene.tabletennis
     s.player_0.rig = rig
     s.player_0.bone_map = "RIGIFY"
@@ -108,27 +110,39 @@ def test_a_rigify_rig_follows_the_body_with_the_paddle_in_its_hand_and_its_feet_
     assert max(pelvis_xy) < 1e-3  # the hips over the simulated pelvis
 
 
-def test_the_fk_switch_is_keyed_and_a_rebake_on_the_builtin_character_frees_the_paddle(
+def test_the_fk_switch_is_keyed_and_a_rebake_on_the_builtin_character_gives_the_rig_back(
     scene, rigify_recording
 ) -> None:
     path, _ = rigify_recording
-    rig = _bake(scene, path)
+    rig = _bake(scene, path, own_action=True)
     action = rig.animation_data.action
-    channels = [
-        fc for layer in action.layers for strip in layer.strips for bag in strip.channelbags for fc in bag.fcurves
-    ] if hasattr(action, "layers") else list(action.fcurves)  # fmt: skip
-    switches = {fc.data_path for fc in channels if fc.data_path.endswith('["IK_FK"]')}
-    assert switches == {
-        f'pose.bones["{b}_parent.{s}"]["IK_FK"]' for b in ("upper_arm", "thigh") for s in "LR"
-    }
-    assert all(
-        fc.evaluate(f) == 1.0 for fc in channels if fc.data_path.endswith('["IK_FK"]') for f in (1, 50)
+    assert action.name != "user pose" and bpy.data.actions["user pose"].use_fake_user
+    channels = (
+        [
+            fc
+            for layer in action.layers
+            for strip in layer.strips
+            for bag in strip.channelbags
+            for fc in bag.fcurves
+        ]
+        if hasattr(action, "layers")
+        else list(action.fcurves)
     )
+    switches = {fc.data_path: fc for fc in channels if '"]["' in fc.data_path}
+    limbs = {f'pose.bones["{b}_parent.{s}"]["IK_FK"]' for b in ("upper_arm", "thigh") for s in "LR"}
+    assert set(switches) == limbs | {f'pose.bones["torso"]["{k}_follow"]' for k in ("neck", "head")}
+    assert all(switches[p].evaluate(f) == 1.0 for p in limbs for f in (1, 50))  # FK all along
     paddle = next(o for o in scene.objects if o.get("tts_role") == "paddle_0")
     assert paddle.constraints["TT Hand"].subtarget == "hand_fk.R"
+    # The same player on the built-in character again: the paddle keyed in world space, the rig as it was.
     scene.tabletennis.player_0.rig = None
     assert bpy.ops.tabletennis.bake() == {"FINISHED"}, scene.tabletennis.status
     assert "TT Hand" not in paddle.constraints
+    assert rig.animation_data.action.name == "user pose"
+    assert (
+        rig.pose.bones["upper_arm_parent.R"]["IK_FK"] == 0.0 and rig.pose.bones["torso"]["neck_follow"] == 0.5
+    )
+    assert "tts_baked_player" not in rig
     rec = load(path)
     fps = scene.render.fps / scene.render.fps_base
     k = rec.n_frames // 2
@@ -137,10 +151,35 @@ def test_the_fk_switch_is_keyed_and_a_rebake_on_the_builtin_character_frees_the_
     assert np.abs(np.array(paddle.matrix_world.translation) - rec.paddle_pos[0, k]).max() < 1e-3
 
 
-def test_a_rig_of_another_height_is_baked_with_a_warning(scene, playing_humanoid_recording: Path) -> None:
-    rig = _bake(scene, playing_humanoid_recording)  # the body 1.75 m, the rig 1.98 m
+def test_a_taller_rig_is_fitted_and_unfitted_it_is_baked_with_a_warning(
+    scene, playing_humanoid_recording: Path
+) -> None:
+    """The body 1.75 m, the rig 1.98 m: fitted (the default) its longer limbs still reach the body's
+    wrists and ankles, so its hand and paddle are where the body's were and its toes stay above the
+    floor; unfitted the bake says its hands miss the ball."""
+    rec = load(playing_humanoid_recording)
+    rig = _bake(scene, playing_humanoid_recording)
+    assert "tall" not in scene.tabletennis.status and "reach" not in scene.tabletennis.status
+    names = rec.meta["players"][0]["body_names"]
+    paddle = next(o for o in scene.objects if o.get("tts_role") == "paddle_0")
+    hand_err, paddle_err, toes = [], [], []
+    for k in _frames(scene, rec, 5):
+        mw = rig.matrix_world
+        hand_err.append(
+            np.linalg.norm(
+                np.array(mw @ rig.pose.bones["DEF-hand.R"].head)
+                - rec.body_pos[0, k, names.index("right_hand")]
+            )
+        )
+        paddle_err.append(np.linalg.norm(np.array(paddle.matrix_world.translation) - rec.paddle_pos[0, k]))
+        toes += [float((mw @ rig.pose.bones[f"DEF-toe.{x}"].tail).z) for x in "LR"]
+    assert max(hand_err) < 0.005 and max(paddle_err) < 0.005 and min(toes) > -0.005
+    scene.tabletennis.player_0.fit_rig = False
+    assert bpy.ops.tabletennis.bake() == {"FINISHED"}
     status = scene.tabletennis.status
-    assert (
-        f"{rig.name!r} is 1.98 m tall and the simulated player 1.75 m" in status
-        and "Height from Rig" in status
-    )
+    assert f"{rig.name!r} is 1.98 m tall and the simulated player 1.75 m: unfitted, its hands miss" in status
+    # A much shorter rig (scaled to 1.39 m) fitted: its arms cannot reach the body's hands, and it says so.
+    scene.tabletennis.player_0.fit_rig = True
+    rig.scale = (0.7, 0.7, 0.7)
+    assert bpy.ops.tabletennis.bake() == {"FINISHED"}
+    assert f"{rig.name!r} cannot reach the simulated body's right hand in" in scene.tabletennis.status
