@@ -121,6 +121,17 @@ def test_a_setting_that_is_not_a_number_is_refused_by_name(scene, tmp_path: Path
     assert s.rate_hz == type(s).bl_rna.properties["rate_hz"].hard_max
 
 
+def test_a_bake_into_a_scene_without_the_arena_says_so(scene, rally_recording: Path) -> None:
+    """The table is not made unasked (a user may have their own), but the bake says it is missing."""
+    s = scene.tabletennis
+    s.recording_path = str(rally_recording)
+    assert bpy.ops.tabletennis.bake() == {"FINISHED"}
+    assert "the scene has no table" in s.status and "Create Arena" in s.status
+    assert bpy.ops.tabletennis.create_arena() == {"FINISHED"}
+    assert bpy.ops.tabletennis.bake() == {"FINISHED"}
+    assert "no table" not in s.status
+
+
 def test_a_missing_controller_bundle_is_refused_by_name(scene, tmp_path: Path) -> None:
     s = scene.tabletennis
     s.player_0.kind = "humanoid"
