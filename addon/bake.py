@@ -661,7 +661,12 @@ def bake(
                     + " (its limbs are shorter): use Height from Rig, then Simulate again"
                 )
     if "score" in parts:
-        _bake_score(scene, writer, rec, to_frame)
+        if rec.meta.get("settings", {}).get("mode") == "rally":  # cooperative rallies keep no score
+            for obj in scene_parts.owned(scene):
+                if obj[scene_parts.ROLE].startswith("score_"):
+                    scene_parts.remove_object(obj)
+        else:
+            _bake_score(scene, writer, rec, to_frame)
     if "markers" in parts:
         _bake_markers(scene, rec, to_frame)
     keys.remove_unused(old_actions)

@@ -101,6 +101,27 @@ def update_rally_camera(scene: bpy.types.Scene, rec, frame_start: int) -> bpy.ty
     return cam
 
 
+WORLD_COLOUR = (0.36, 0.35, 0.34, 1.0)  # a dim warm-grey hall, not a black void
+
+
+def add_world(scene: bpy.types.Scene) -> bpy.types.World | None:
+    """A world for a scene that has none (renders had a black background): a soft, even warm grey that
+    also lights the players from all sides. A user's own world is left alone (None)."""
+    if scene.world is not None:
+        return None
+    world = bpy.data.worlds.new("TT World")
+    world.color = WORLD_COLOUR[:3]  # Workbench and the viewport
+    if bpy.app.version < (5, 0, 0):
+        world.use_nodes = True  # always on from 5.0, where the property is deprecated
+    background = world.node_tree.nodes.get("Background") if world.node_tree is not None else None
+    if background is not None:  # Cycles and EEVEE
+        background.inputs["Color"].default_value = WORLD_COLOUR
+        background.inputs["Strength"].default_value = 0.6
+    world["tts_role"] = "world"
+    scene.world = world
+    return world
+
+
 def add_light(scene: bpy.types.Scene) -> bpy.types.Object:
     """A sun over the table (replaced when called again), so Cycles renders are lit."""
     old = scene_parts.find(scene, "light_sun")

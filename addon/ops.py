@@ -91,6 +91,7 @@ class TABLETENNIS_OT_create_arena(bpy.types.Operator):
     def execute(self, context):
         scene_parts.build_arena(context.scene)
         cameras.add_light(context.scene)
+        cameras.add_world(context.scene)
         if context.scene.camera is None:
             cameras.add_camera_rig(context.scene, context.scene.tabletennis.camera_rig)
         self.report({"INFO"}, "Arena created")

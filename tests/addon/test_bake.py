@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from mathutils import Quaternion
 
-from tests.addon.helpers import load
+from tests.addon.helpers import load, simulate_file
 
 TOL_M = 1e-4
 SLOTTED = bpy.app.version >= (4, 4, 0)  # slotted Actions; before, the bake writes an Action per object
@@ -161,6 +161,14 @@ def test_markers_and_score_text(scene, rally_recording: Path) -> None:
         shown = [o.data.body for o in texts if not o.hide_render]
         expected = "0 - 0" if e is None else f"{e['score'][0]} - {e['score'][1]}"
         assert shown == [expected], (i, shown)
+
+
+def test_cooperative_rallies_show_no_score(scene, rally_recording: Path, tmp_path: Path) -> None:
+    _bake(scene, rally_recording)  # a match: its score is shown
+    assert any(o.type == "FONT" for o in scene.objects)
+    path = simulate_file(scene, tmp_path / "coop.npz", mode="rally", points=1, seed=4)
+    _bake(scene, path)
+    assert not any(o.type == "FONT" for o in scene.objects)  # the match's score text is gone too
 
 
 def test_rebake_replaces_only_its_own_bake(scene, rally_recording: Path, humanoid_recording: Path) -> None:

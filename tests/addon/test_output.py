@@ -60,6 +60,8 @@ def test_rendered_frame_shows_the_table(scene, rally_recording: Path, tmp_path: 
     # The table's blue top (more blue than red) fills part of the frame.
     blue = (rgb[..., 2] > rgb[..., 0] + 0.05) & (rgb[..., 2] > rgb[..., 1])
     assert blue.mean() > 0.02
+    # Above the table, the arena's world: a lit grey, not a black void (Image.pixels run bottom-up).
+    assert rgb[-max(2, size[1] // 8) :].mean() > 0.15
 
 
 def test_render_animation_writes_png_frames_and_a_video(scene, rally_recording: Path, tmp_path: Path) -> None:
