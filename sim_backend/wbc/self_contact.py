@@ -45,48 +45,11 @@ class GeomPair:
     b: int
 
 
-def segment(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> tuple[np.ndarray, np.ndarray, float]:
-    """A sphere or capsule as its axis (two end points, equal for a sphere) and radius."""
-    centre = data.geom_xpos[geom]
-    radius = float(model.geom_size[geom, 0])
-    if int(model.geom_type[geom]) == int(mujoco.mjtGeom.mjGEOM_SPHERE):
-        return centre, centre, radius
-    half = float(model.geom_size[geom, 1]) * data.geom_xmat[geom].reshape(3, 3)[:, 2]
-    return centre - half, centre + half, radius
-
-
 def reach(model: mujoco.MjModel) -> np.ndarray:
     """Per geom, how far a sphere or capsule reaches from its centre (radius + half-length): a pair's gap
     is at least their centres' distance less both reaches."""
     capsule = model.geom_type == int(mujoco.mjtGeom.mjGEOM_CAPSULE)
     return model.geom_size[:, 0] + np.where(capsule, model.geom_size[:, 1], 0.0)
-
-
-def closest_points(
-    p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray
-) -> tuple[np.ndarray, np.ndarray]:
-    """The closest points of segments p0-p1 and q0-q1 (either may be a point)."""
-    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    a, e, f = float(d1 @ d1), float(d2 @ d2), float(d2 @ r)
-    eps = 1e-12
-    if a <= eps and e <= eps:
-        return p0.copy(), q0.copy()
-    if a <= eps:
-        s, t = 0.0, float(np.clip(f / e, 0.0, 1.0))
-    else:
-        c = float(d1 @ r)
-        if e <= eps:
-            s, t = float(np.clip(-c / a, 0.0, 1.0)), 0.0
-        else:
-            b = float(d1 @ d2)
-            denom = a * e - b * b
-            s = float(np.clip((b * f - c * e) / denom, 0.0, 1.0)) if denom > eps else 0.0
-            t = (b * s + f) / e
-            if t < 0.0:
-                s, t = float(np.clip(-c / a, 0.0, 1.0)), 0.0
-            elif t > 1.0:
-                s, t = float(np.clip((b - c) / a, 0.0, 1.0)), 1.0
-    return p0 + s * d1, q0 + t * d2
 
 
 def limb_pairs(model: mujoco.MjModel, body_ids, prefix: str) -> list[GeomPair]:
@@ -126,26 +89,13 @@ def limb_pairs(model: mujoco.MjModel, body_ids, prefix: str) -> list[GeomPair]:
     return pairs
 
 
-def gap(
-    model: mujoco.MjModel, data: mujoco.MjData, pair: GeomPair
-) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-    """The gap between the pair's surfaces (negative: overlapping), the unit normal from a to b, and the
-    closest points on their axes."""
-    a0, a1, ra = segment(model, data, pair.a)
-    b0, b1, rb = segment(model, data, pair.b)
-    pa, pb = closest_points(a0, a1, b0, b1)
-    diff = pb - pa
-    dist = float(np.linalg.norm(diff))
-    normal = diff / dist if dist > 1e-9 else np.array([0.0, 0.0, 1.0])
-    return dist - ra - rb, normal, pa, pb
-
-
 def axis_gap(
     model: mujoco.MjModel, data: mujoco.MjData, pair: GeomPair, distmax: float, fromto: np.ndarray
 ) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-    """`gap` from MuJoCo's `mj_geomDistance` (inf from `distmax` on, where MuJoCo stops): the gap, the unit
-    normal from a to b, and the closest points on the two axes (the surface points moved back in by the
-    radii). One C call per pair: numpy on the few near pairs of a step cost 20 times more."""
+    """The gap between the pair's surfaces from MuJoCo's `mj_geomDistance` (negative: overlapping; inf from
+    `distmax` on, where MuJoCo stops), the unit normal from a to b, and the closest points on the two
+    shapes' axes (the surface points moved back in by the radii). One C call per pair: the same from the
+    axes' closest points in numpy cost 20 times more on the few near pairs of a step."""
     dist = float(mujoco.mj_geomDistance(model, data, pair.a, pair.b, distmax, fromto))
     if dist >= distmax:
         return math.inf, _UP, _UP, _UP

@@ -19,8 +19,6 @@ from sim_backend.wbc.self_contact import (
     SelfContactConfig,
     axis_gap,
     box_bound,
-    closest_points,
-    gap,
     limb_pairs,
     obstacle_gap,
     obstacle_pairs,
@@ -31,6 +29,61 @@ from sim_backend.world.body_world import READY_KEY, build_body_world
 from sim_backend.world.humanoid import PlayerConfig
 
 MOTIONS = Path(__file__).resolve().parents[2] / "presets" / "motions"
+
+
+# The hand geometry the tests check MuJoCo's distances (and so the QP's gaps) against: a sphere or capsule
+# as a segment and a radius, and the closest points of two segments.
+
+
+def segment(model: mujoco.MjModel, data: mujoco.MjData, geom: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """A sphere or capsule as its axis (two end points, equal for a sphere) and radius."""
+    centre = data.geom_xpos[geom]
+    radius = float(model.geom_size[geom, 0])
+    if int(model.geom_type[geom]) == int(mujoco.mjtGeom.mjGEOM_SPHERE):
+        return centre, centre, radius
+    half = float(model.geom_size[geom, 1]) * data.geom_xmat[geom].reshape(3, 3)[:, 2]
+    return centre - half, centre + half, radius
+
+
+def closest_points(
+    p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The closest points of segments p0-p1 and q0-q1 (either may be a point)."""
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e, f = float(d1 @ d1), float(d2 @ d2), float(d2 @ r)
+    eps = 1e-12
+    if a <= eps and e <= eps:
+        return p0.copy(), q0.copy()
+    if a <= eps:
+        s, t = 0.0, float(np.clip(f / e, 0.0, 1.0))
+    else:
+        c = float(d1 @ r)
+        if e <= eps:
+            s, t = float(np.clip(-c / a, 0.0, 1.0)), 0.0
+        else:
+            b = float(d1 @ d2)
+            denom = a * e - b * b
+            s = float(np.clip((b * f - c * e) / denom, 0.0, 1.0)) if denom > eps else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                s, t = float(np.clip(-c / a, 0.0, 1.0)), 0.0
+            elif t > 1.0:
+                s, t = float(np.clip((b - c) / a, 0.0, 1.0)), 1.0
+    return p0 + s * d1, q0 + t * d2
+
+
+def gap(
+    model: mujoco.MjModel, data: mujoco.MjData, pair: GeomPair
+) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
+    """The gap between the pair's surfaces (negative: overlapping), the unit normal from a to b, and the
+    closest points on their axes."""
+    a0, a1, ra = segment(model, data, pair.a)
+    b0, b1, rb = segment(model, data, pair.b)
+    pa, pb = closest_points(a0, a1, b0, b1)
+    diff = pb - pa
+    dist = float(np.linalg.norm(diff))
+    normal = diff / dist if dist > 1e-9 else np.array([0.0, 0.0, 1.0])
+    return dist - ra - rb, normal, pa, pb
 
 
 def _names(m: mujoco.MjModel, prefix: str, pairs) -> set[tuple[str, str]]:
@@ -65,16 +118,24 @@ def test_limb_pairs_follow_mujocos_collision_filter() -> None:
     assert not any("foot" in a or "foot" in b or "blade" in a or "blade" in b for a, b in names)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_gaps_are_mujocos_geom_distances(seed: int) -> None:
+def _random_poses(seed: int, n: int):
+    """`n` random poses of one body (any hinge angle in its range, overlaps included): (model, player,
+    data) after mj_forward at each."""
     world = build_body_world([PlayerConfig()], motors=[True])
     m, p = world.model, world.players[0]
     d = mujoco.MjData(m)
     mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
     rng = np.random.default_rng(seed)
     lo, hi = m.jnt_range[m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE].T
-    d.qpos[p.joint_qpos] = rng.uniform(lo, hi)  # any pose, overlaps included
-    mujoco.mj_forward(m, d)
+    for _ in range(n):
+        d.qpos[p.joint_qpos] = rng.uniform(lo, hi)
+        mujoco.mj_forward(m, d)
+        yield m, p, d
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_gaps_are_mujocos_geom_distances(seed: int) -> None:
+    m, p, d = next(_random_poses(seed, 1))
     fromto = np.zeros(6)
     for pair in limb_pairs(m, p.body_ids, p.prefix):
         g, normal, _, _ = gap(m, d, pair)
@@ -91,16 +152,8 @@ def test_the_qps_gaps_from_mujoco_are_the_axes_closest_points_by_hand(seed: int)
     """The QP takes each near pair's gap from one mj_geomDistance call (`axis_gap`); its gap, normal and
     axis points are those of the segments' closest points computed by hand (`gap`), overlaps included,
     and a pair beyond the activation distance comes back as inf."""
-    world = build_body_world([PlayerConfig()], motors=[True])
-    m, p = world.model, world.players[0]
-    d = mujoco.MjData(m)
-    mujoco.mj_resetDataKeyframe(m, d, m.key(READY_KEY).id)
-    rng = np.random.default_rng(seed)
-    lo, hi = m.jnt_range[m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE].T
     near = overlapping = far = 0
-    for _ in range(4):
-        d.qpos[p.joint_qpos] = rng.uniform(lo, hi)
-        mujoco.mj_forward(m, d)
+    for m, p, d in _random_poses(seed, 4):
         for pair in limb_pairs(m, p.body_ids, p.prefix):
             want, normal, pa, pb = gap(m, d, pair)
             got, n, qa, qb = axis_gap(m, d, pair, 0.06, np.zeros(6))
