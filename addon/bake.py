@@ -187,7 +187,8 @@ def bone_channels(
             goal = rec.body_pos[player, :, idx[end]].copy()
             if end.endswith("foot"):
                 goal[:, 2] = lift(goal[:, 2])
-            missed = reach(arm_rot, rest_rot, rest_head, heads, (upper, lower, end), to_armature(goal))
+            missed = reach(arm_rot, rest_rot, rest_head, heads, (upper, lower, end), to_armature(goal),
+                           0.005 / scale_w)  # fmt: skip
             if short is not None:
                 short[end] = missed
     out = {}
@@ -224,12 +225,14 @@ def fit_limbs(scene: bpy.types.Scene, bag, rec, player: int, arm: bpy.types.Obje
     arm.update_tag(refresh={"OBJECT", "DATA", "TIME"})  # the keys just written, evaluated
     bpy.context.view_layer.update()
     measured = {body: [] for body in estimate}
-    for k in samples:
-        frame = float(to_frame(rec.time[k]))
-        scene.frame_set(int(np.floor(frame)), subframe=frame - np.floor(frame))
-        for body in estimate:
-            measured[body].append(np.array(arm.pose.bones[bone_map[body]].head) - estimate[body][k])
-    scene.frame_set(current[0], subframe=current[1])
+    try:
+        for k in samples:
+            frame = float(to_frame(rec.time[k]))
+            scene.frame_set(int(np.floor(frame)), subframe=frame - np.floor(frame))
+            for body in estimate:
+                measured[body].append(np.array(arm.pose.bones[bone_map[body]].head) - estimate[body][k])
+    finally:
+        scene.frame_set(current[0], subframe=current[1])
     starts = {
         body: np.stack([np.interp(rec.time, rec.time[samples], np.array(m)[:, i]) for i in range(3)], axis=1)
         for body, m in measured.items()
@@ -259,12 +262,12 @@ LIMBS = (  # (upper, lower, end): the two-bone chains `reach` fits
 
 
 def reach(arm_rot: dict, rest_rot: dict, rest_head: dict, heads: dict, chain: tuple[str, str, str],
-          goal: np.ndarray) -> float:  # fmt: skip
+          goal: np.ndarray, tolerance: float = 0.005) -> float:  # fmt: skip
     """Turn a limb's two bones (armature-space rotations `arm_rot`, in place) so that the end bone's head
     reaches `goal` (T, 3): the elbow (knee) stays in the plane the posed limb had, at the rig's own bone
     lengths (law of cosines); a goal out of reach gets the limb straight toward it. The end bone keeps its
     rotation (the hand's, the paddle's face). Returns the fraction of samples whose goal was out of reach
-    (by more than 5 mm)."""
+    by more than `tolerance` (armature units)."""
     upper, lower, end = chain
     seg1 = rest_rot[upper].T @ (rest_head[lower] - rest_head[upper])  # in the upper bone's frame
     seg2 = rest_rot[lower].T @ (rest_head[end] - rest_head[lower])
@@ -287,7 +290,7 @@ def reach(arm_rot: dict, rest_rot: dict, rest_head: dict, heads: dict, chain: tu
     turn2 = pose_math.swings(wrist_dir, (start + d[:, None] * u) - elbow)
     arm_rot[lower] = turn2 @ turn1 @ arm_rot[lower]
     heads[lower] = elbow
-    return float(np.mean(dist > l1 + l2 + 0.005))
+    return float(np.mean(dist > l1 + l2 + tolerance))
 
 
 def _leg_length(heads: dict[str, np.ndarray], side: str) -> float:
@@ -585,18 +588,23 @@ def bake(
             bone_map = rig.resolve_bone_map(arm, target.bone_map, target.custom_map)
             facing = rig.facing_matrix(np.asarray(target.rest_facing))
             keys.keep_user_action(arm)
-            if BAKED_RIG not in arm:  # its switches as the user had them, for `release_rig`
-                arm[RIG_SWITCHES_PROP] = json.dumps({
-                    b: {k: float(arm.pose.bones[b][k]) for k in v if k in arm.pose.bones[b]}
-                    for b, v in rig.SWITCHES.get(target.bone_map, {}).items() if b in arm.pose.bones
-                })  # fmt: skip
+            # Its switches as the user had them, for `release_rig`: each the first time the add-on sets it.
+            saved = json.loads(arm.get(RIG_SWITCHES_PROP, "{}"))
+            for b, values in rig.SWITCHES.get(target.bone_map, {}).items():
+                if b in arm.pose.bones:
+                    for k in values:
+                        if k in arm.pose.bones[b] and k not in saved.get(b, {}):
+                            saved.setdefault(b, {})[k] = float(arm.pose.bones[b][k])
+            arm[RIG_SWITCHES_PROP] = json.dumps(saved)
             arm[BAKED_RIG] = p
             if target.fit:
                 user_rigs.add(p)
             warnings += _rig_warnings(p, arm, bone_map, float(info["height_m"]), target.fit)
             if not target.custom_map:
-                switches[p] = {
-                    b: v for b, v in rig.SWITCHES.get(target.bone_map, {}).items() if b in arm.pose.bones
+                switches[p] = {  # only the switches this rig has (a property is never added to a bone)
+                    b: {k: x for k, x in v.items() if k in arm.pose.bones[b]}
+                    for b, v in rig.SWITCHES.get(target.bone_map, {}).items()
+                    if b in arm.pose.bones
                 }
             hand = f"{info['handedness']}_hand"
             if hand in bone_map:

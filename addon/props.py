@@ -172,7 +172,8 @@ class TTS_PlayerSettings(bpy.types.PropertyGroup):
         description=(
             "Stand the rig on the floor at its own leg length and reach its wrists and ankles to the simulated "
             "body's, so the paddle in its hand is where the body's was and planted feet stay put; off: the "
-            "body's joint angles exactly (the rig's own proportions decide where its hands and feet go)"
+            "body's joint angles exactly (the rig's own proportions decide where its hands and feet go, and the "
+            "paddle, carried by its hand either way, then meets the ball only if they match the body's)"
         ),
         default=True,
     )

@@ -330,8 +330,15 @@ def rig_height(arm: bpy.types.Object) -> float:
         o for o in bpy.data.objects
         if o.type == "MESH" and (o.parent == arm or any(m.type == "ARMATURE" and m.object == arm for m in o.modifiers))
     ]  # fmt: skip
-    if meshes:
-        zs = [(o.matrix_world @ Vector(c)).z for o in meshes for c in o.bound_box]
+    if meshes:  # their bounds in the rest pose (a baked pose would crouch or raise an arm)
+        pose_position = arm.data.pose_position
+        arm.data.pose_position = "REST"
+        try:
+            bpy.context.view_layer.update()
+            zs = [(o.matrix_world @ Vector(c)).z for o in meshes for c in o.bound_box]
+        finally:
+            arm.data.pose_position = pose_position
+            bpy.context.view_layer.update()
     else:
         mw = arm.matrix_world
         zs = [(mw @ p).z for b in arm.data.bones for p in (b.head_local, b.tail_local)]

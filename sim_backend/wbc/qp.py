@@ -483,6 +483,13 @@ class InverseDynamicsQP:
             np.ascontiguousarray(hess), np.ascontiguousarray(grad), np.ascontiguousarray(a),
             np.ascontiguousarray(upper), np.ascontiguousarray(lower), sense, dual_start=start,
         )  # fmt: skip
+        if flag < 1 and flag != -1 and start.any():
+            # Not infeasible (which no start changes) but stuck from the carried-over active set (cycling,
+            # the iteration limit, an overdetermined start): once more from cold.
+            x, _, flag, info = daqp.solve(
+                np.ascontiguousarray(hess), np.ascontiguousarray(grad), np.ascontiguousarray(a),
+                np.ascontiguousarray(upper), np.ascontiguousarray(lower), sense,
+            )  # fmt: skip
         if flag < 1:
             return None, f"daqp exit flag {flag}"
         lam, at = np.asarray(info["lam"]), 0
