@@ -40,6 +40,8 @@ class Command:
     com: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # pos, vel, acc (None: the sample's)
     # The balance plan, if any: (measured CoM, its velocity) -> (pos, vel, acc) goal, called after begin().
     com_plan: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
+    # In double support, the capture point kept inside the present support polygon (QPConfig.capture_*).
+    capture: bool = True
 
 
 @dataclass
@@ -107,7 +109,7 @@ class BodyController:
                     qp, data, foot, goal.pos, goal.rot, goal.vel, goal.acc, w.swing_foot, w.foot_gains
                 )
             )
-        sol = qp.solve(data, cmd.planted, tasks)
+        sol = qp.solve(data, cmd.planted, tasks, capture=cmd.capture)
         if sol.status.startswith("no solution"):
             self.failures += 1
             data.ctrl[self.p.actuator_ids] = self.safe_hold(data)

@@ -104,6 +104,14 @@ class WbcPlayerConfig:
     # rad/s (docs/wbc.md, "Joint speeds").
     joint_speed_scale: float | None = 1.2
     min_joint_speed: float = 5.0
+    # While a balance plan carries the CoM over steps, the QP has no capture-point constraint on the feet of
+    # the moment: the constraint extrapolates the present CoM acceleration 0.3 s ahead against the support
+    # polygon the next lift is about to shrink, and held back the weight shift the plan asks before a lift
+    # (a rally step, measured: 28 of the 83 N forward; the CoM stayed 10 cm behind the stance foot, fell back
+    # over the swing and the QP met the plan by turning the whole body, arms thrown 0.6-0.9 m off the
+    # clip's). Rallies (40, seeds 21-24): 6.7 -> 8.7 returns, strokes > 5 cm off their goal 8.2 -> 4.8 %;
+    # drill seed 1 (300 balls) 246 / 5 falls -> 255 / 0 (docs/wbc.md, "Why rallies end").
+    plan_over_capture: bool = True
 
 
 # Stroke -> {player config: its ClipTrack at pace 1}; strokes are compared by identity and dropped with them.
@@ -408,7 +416,8 @@ class WholeBodyPlayer:
                     np.array([a[0], a[1], z[2]]),
                 )
 
-        cmd = Command(s, tuple(planted), goal, weight, swing, None, com_plan)
+        capture = com_plan is None or not self.cfg.plan_over_capture
+        cmd = Command(s, tuple(planted), goal, weight, swing, None, com_plan, capture)
         if goal is not None and not seg.logged and t_s >= seg.t_contact_s - 0.5 * self.model.opt.timestep:
             seg.logged = True
             self.contacts.append(self._contact_quality(t_s, data, seg, goal))
@@ -434,6 +443,7 @@ class WholeBodyPlayer:
             "stance_offset_m": float(np.linalg.norm(seg.com_offset)),
             "steps": seg.n_steps,
             "paddle_shift_m": float(np.linalg.norm(seg.paddle_shift)),
+            "aim_miss_m": float(seg.aim_miss_m),  # inf: no aimed face landed (the clip's face or a block)
         }
 
     def _face_starts(self, at: BallState, target_xy) -> list[tuple[np.ndarray, np.ndarray]]:

@@ -187,3 +187,34 @@ def test_the_com_height_row_is_light_unless_the_body_leaves_its_plans_height() -
     full = T.com_task(qp, d, c + [0.0, 0.0, 0.06], zero, zero, 100.0, gains)
     v = qp.com(d)[1]
     assert np.isclose(full.b[2], qp.mass * (9.81 + 100.0 * 0.06 - 20.0 * v[2]), rtol=1e-3)
+
+
+def test_the_capture_point_bounds_the_coms_push_in_double_support_unless_the_command_lifts_it() -> None:
+    """The QP's capture point, c + v T + a T^2/2 + (v + a T)/omega with T = 0.3 s and omega = sqrt(g / h),
+    stays 1 cm inside the soles' polygon: a forward CoM acceleration of 3 m/s^2 asked of the ready stance
+    would carry it out, so the body gets only what keeps it in; without the constraint it gets the 3 m/s^2."""
+    got = {}
+    for capture in (True, False):
+        m, p, d, body, ready = _standing()
+        mujoco.mj_forward(m, d)
+        body.qp.begin(d)
+        c, v = body.qp.com(d)
+        log = body.step(
+            0.0, d, Command(ready.sample(0.0), com=(c, v, np.array([3.0, 0.0, 0.0])), capture=capture)
+        )
+        assert log.status == "ok"
+        mass = float(m.body_subtreemass[body.qp.pelvis])
+        got[capture] = log.solution.forces.sum(axis=0)[0:2] / mass  # the CoM's horizontal acceleration
+        corners = log.solution.corners
+    cfg = body.qp.cfg
+    t = cfg.capture_horizon_s
+    omega = np.sqrt(9.81 / (c[2] - corners[:, 2].min()))
+    normals, offsets = polygon_halfplanes(convex_hull(corners[:, 0:2]), cfg.capture_margin_m)
+
+    def capture_point(a):
+        return c[0:2] + v[0:2] * t + a * t * t / 2 + (v[0:2] + a * t) / omega
+
+    assert np.max(normals @ capture_point(np.array([3.0, 0.0])) - offsets) > 0.05  # asked: well outside
+    assert np.max(normals @ capture_point(got[True]) - offsets) < 1e-6  # got: inside
+    assert got[True][0] < 1.5
+    assert np.allclose(got[False], [3.0, 0.0], atol=0.05)  # no capture point: the CoM task's own

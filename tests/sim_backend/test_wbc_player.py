@@ -379,3 +379,27 @@ def test_the_contact_window_opens_half_a_second_before_the_contact() -> None:
     assert all(
         np.linalg.norm(s[3] - (s[4] + seg.paddle_shift)) < 1e-6 for s in late if s[0] <= seg.t_contact_s
     )
+
+
+def test_the_capture_point_gives_way_to_the_balance_plan_while_the_feet_step(library) -> None:
+    player, d = _ready_player(library)
+    asked = []
+    step = player.body.step
+
+    def logged(t, data, cmd):
+        asked.append((t, cmd.capture, cmd.com_plan is not None))
+        return step(t, data, cmd)
+
+    player.body.step = logged
+    feet = player.feet_now(d)
+    player._move_to(0.0, d, feet + np.array([0.0, -0.25, 0.0]), 0.9)  # a side step to the right
+    assert player.steps and player.balance is not None
+    dt = player.model.opt.timestep
+    for k in range(int(1.3 / dt)):
+        mujoco.mj_step1(player.model, d)
+        player.act(k * dt, d)
+        mujoco.mj_step2(player.model, d)
+    planned = [cap for t, cap, has_plan in asked if has_plan]
+    after = [cap for t, cap, has_plan in asked if not has_plan]
+    assert planned and not any(planned)  # the plan carries the CoM: no capture point
+    assert after and all(after)  # standing again: the capture point holds
