@@ -56,7 +56,9 @@ def rally_ends(events: list[dict], strokes: list[dict]) -> dict[str, int]:
     planned contact step ("receiver's arm lost") or less ("receiver near its goal"), no receiver's stroke
     reached its contact step and the hitter's own stroke played the clip's face because no aimed face landed
     ("no face lands"), or met the ball more than OFF_M off its goal ("hitter's paddle off") or within it
-    ("hitter on its goal": the aim, the model or the rules); a void by its reason's first word."""
+    ("hitter on its goal": the aim, the model or the rules), or was a floating paddle ("hitter not on the
+    whole-body controller"), or struck the ball 50 ms or more from its planned contact; a void by its
+    reason's first word."""
     ends: dict[str, int] = {}
     start = 0
     for i, e in enumerate(events):
@@ -83,8 +85,10 @@ def rally_ends(events: list[dict], strokes: list[dict]) -> dict[str, int]:
                 why = "no face lands"
             elif own:
                 why = "hitter's paddle off" if own[0]["pos_error_m"] > OFF_M else "hitter on its goal"
+            elif all(s["player"] != last["player"] for s in strokes):
+                why = "hitter not on the whole-body controller"
             else:
-                why = "other"
+                why = "hit 50 ms or more from its planned contact"
         ends[why] = ends.get(why, 0) + 1
     return dict(sorted(ends.items()))
 
