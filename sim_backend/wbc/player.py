@@ -52,10 +52,15 @@ class WbcPlayerConfig:
     limits: BallControlLimits = BallControlLimits(
         max_shift_m=0.9, max_shift_speed_mps=3.0, max_aim_yaw_rad=0.15, max_late_s=0.15
     )
-    # A 0.16 s weight shift before each lift (0.1 tipped the body toward the swing foot while the stroke's
-    # backswing ran: 100 drill balls, seeds 0 and 1, 79 / 69 returned with 0.1, 85 / 72 with 0.16).
+    # A 0.28 s weight shift before each lift, about the balance pendulum's time constant (1 / omega = 0.31 s
+    # at the CoM's 0.93 m): the CoM is over the stance foot when it lifts. 0.1 tipped the body toward the
+    # swing foot while the stroke's backswing ran (100 drill balls, seeds 0 and 1, 79 / 69 returned with
+    # 0.1, 85 / 72 with 0.16, when the capture point still bound the shift). Since `plan_over_capture`,
+    # 40 humanoid rallies (seeds 21-24): 0.16 s 8.65 returns per rally, 6 falls; 0.22 11.3, 1 fall; 0.28
+    # 17.8, no fall; 0.34 16.4, no fall. Drill (300 balls, seeds 0 and 1): 0.16 257 + 255, 1 fall; 0.22
+    # 252 + 257, 2 falls; 0.28 263 + 257, no fall; hard balls 91 of 150 with each (docs/wbc.md).
     timing: StepTiming = StepTiming(
-        shift_s=0.16, swing_s=0.27, settle_s=0.05, min_move_m=0.05, max_step_m=0.4
+        shift_s=0.28, swing_s=0.27, settle_s=0.05, min_move_m=0.05, max_step_m=0.4
     )
     steps_before_contact_s: float = 0.3  # feet planted from this long before a contact
     blend_s: float = 0.25  # posture blend into a new stroke (shorter when the stroke starts sooner)
