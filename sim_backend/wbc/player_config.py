@@ -11,6 +11,8 @@ from sim_backend.wbc.footsteps import StepTiming
 
 @dataclass(frozen=True)
 class WbcPlayerConfig:
+    """How the whole-body player plays: stroke paces, footwork timing, contact window, aim and limits."""
+
     # Strokes slowed to what the body can follow through (docs/wbc.md): the forehand drive's follow-through
     # needs more hip torque than the motors have at its authored pace; the smash does not stand at it.
     paces: tuple[tuple[str, float], ...] = (("forehand_drive", 0.85), ("forehand_smash", 0.65))
@@ -79,6 +81,7 @@ class WbcPlayerConfig:
     # polygon the next lift is about to shrink, and held back the weight shift the plan asks before a lift
     # (a rally step, measured: 28 of the 83 N forward; the CoM stayed 10 cm behind the stance foot, fell back
     # over the swing and the QP met the plan by turning the whole body, arms thrown 0.6-0.9 m off the
-    # clip's). Rallies (40, seeds 21-24): 6.7 -> 8.7 returns, strokes > 5 cm off their goal 8.2 -> 4.8 %;
-    # drill seed 1 (300 balls) 246 / 5 falls -> 255 / 0 (docs/wbc.md, "Why rallies end").
+    # clip's). With the 0.16 s shift of then, rallies (40, seeds 21-24): 6.7 -> 8.7 returns, strokes > 5 cm
+    # off their goal 8.2 -> 4.8 %; drill seed 1 (300 balls) 246 / 5 falls -> 255 / 0 (docs/wbc.md, "Why
+    # rallies end").
     plan_over_capture: bool = True
