@@ -81,7 +81,7 @@ def rally_ends(events: list[dict], strokes: list[dict]) -> dict[str, int]:
             own = [s for s in strokes if s["player"] == last["player"] and abs(s["t_s"] - last["t"]) < 0.05]
             if mine:
                 why = "receiver's arm lost" if mine[0]["pos_error_m"] > LOST_M else "receiver near its goal"
-            elif own and not math.isfinite(own[0].get("aim_miss_m", 0.0)):
+            elif own and not math.isfinite(own[0]["aim_miss_m"]):
                 why = "no face lands"
             elif own:
                 why = "hitter's paddle off" if own[0]["pos_error_m"] > OFF_M else "hitter on its goal"
