@@ -3,10 +3,14 @@
     .venv/bin/python tools/build_extension.py              # dist/tabletennis_sim-<ver>-<platform>.zip
     .venv/bin/python tools/build_extension.py --platforms linux-x64
 
-MuJoCo and its dependencies (not numpy, which Blender ships) are downloaded once per platform and
-Python version (cp311 for Blender 4.2-5.0, cp313 for 5.1+) into dist/wheel-cache/, then a staged copy
-of the extension source gets a manifest listing them, and Blender's own tooling (`blender_ext.py`,
-found inside a bpy wheel) validates it and builds one zip per platform.
+Only what the add-on imports at run time is bundled: `mujoco-core` (the `mujoco` package itself; the
+`mujoco` distribution on top of it only adds the studio viewer, its web build, PyOpenGL, glfw and
+websockets) and daqp (the whole-body controller's QP solver), with their dependencies except numpy,
+which Blender ships. They are downloaded once per platform and Python version (cp311 for Blender
+4.2-5.0, cp313 for 5.1+) into dist/wheel-cache/, then a staged copy of the extension source gets a
+manifest listing them, and Blender's own tooling (`blender_ext.py`, found inside a bpy wheel)
+validates it and builds one zip per platform. Every entry of a zip then gets the same timestamp, so a
+rebuild of the same tree gives the same bytes.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ import shutil
 import subprocess
 import sys
 import tomllib
+import zipfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,21 +40,24 @@ PLATFORM_TAGS: dict[str, tuple[str, ...]] = {
 # What the extension is made of (the repo root is its source; everything else is excluded).
 SOURCE_ITEMS = ("__init__.py", "addon", "sim_backend", "presets", "LICENSE")
 NOT_BUNDLED = ("numpy",)  # Blender's own numpy is used
+# Every zip entry's timestamp (the files' own, and the "now" of the manifest the build writes).
+ENTRY_TIME = (2026, 1, 1, 0, 0, 0)
 
 
 def download_wheels(platform: str, python: str) -> list[Path]:
-    """MuJoCo's and daqp's wheels (and their dependencies') for one platform and Python, cached under dist/."""
-    cache = CACHE / f"{platform}-cp{python.replace('.', '')}-mujoco{MUJOCO_VERSION}-daqp{DAQP_VERSION}"
+    """mujoco-core's and daqp's wheels (and their dependencies') for one platform and Python, cached under dist/."""
+    cache = CACHE / f"{platform}-cp{python.replace('.', '')}-mujoco-core{MUJOCO_VERSION}-daqp{DAQP_VERSION}"
     done = cache / ".complete"
     if not done.exists():
         cache.mkdir(parents=True, exist_ok=True)
         abi = f"cp{python.replace('.', '')}"
-        cmd = [sys.executable, "-m", "pip", "download", f"mujoco=={MUJOCO_VERSION}", f"daqp=={DAQP_VERSION}"]
+        cmd = [sys.executable, "-m", "pip", "download", f"mujoco-core=={MUJOCO_VERSION}"]
+        cmd += [f"daqp=={DAQP_VERSION}"]
         cmd += ["--only-binary=:all:"]
         cmd += [f"--platform={tag}" for tag in PLATFORM_TAGS[platform]]
         cmd += [f"--python-version={python}", "--implementation=cp", f"--abi={abi}", "--abi=abi3"]
         cmd += ["--abi=none", "--quiet", "--dest", str(cache)]
-        print(f"downloading mujoco {MUJOCO_VERSION} and daqp {DAQP_VERSION} wheels for {platform} / Python {python}",
+        print(f"downloading mujoco-core {MUJOCO_VERSION} and daqp {DAQP_VERSION} wheels for {platform} / Python {python}",
               flush=True)  # fmt: skip
         subprocess.run(cmd, check=True)
         done.touch()
@@ -104,6 +112,17 @@ def stage(platforms: list[str], wheels: list[Path], stage_dir: Path) -> dict:
     return manifest
 
 
+def fix_entry_times(path: Path) -> None:
+    """Rewrite the zip at `path` with every entry dated ENTRY_TIME (same names, order, contents, compression)."""
+    rewritten = path.with_suffix(".tmp")
+    with zipfile.ZipFile(path) as src, zipfile.ZipFile(rewritten, "w") as dst:
+        for info in src.infolist():
+            entry = zipfile.ZipInfo(info.filename, date_time=ENTRY_TIME)
+            entry.compress_type, entry.external_attr = info.compress_type, info.external_attr
+            dst.writestr(entry, src.read(info), compresslevel=9)  # blender_ext.py's level
+    rewritten.replace(path)
+
+
 def build(platforms: list[str], blender_ext: Path, out_dir: Path) -> list[Path]:
     wheels = [w for p in platforms for py in PYTHON_VERSIONS for w in download_wheels(p, py)]
     stage_dir = DIST / "stage" / "tabletennis_sim"
@@ -120,6 +139,7 @@ def build(platforms: list[str], blender_ext: Path, out_dir: Path) -> list[Path]:
     )
     zips = sorted(out_dir.glob(f"{stem}-*.zip"))
     for z in zips:
+        fix_entry_times(z)
         subprocess.run([*cli, "validate", str(z)], check=True)
     return zips
 
