@@ -80,7 +80,7 @@ class ActionWriter:
         """Put the bound `obj`'s keys on its "TT Bake" NLA track, a strip per segment (again: nothing)."""
         obj, action, slot = self.bound[obj.name]
         anim = obj.animation_data
-        if anim.nla_tracks.get(TRACK_NAME) is not None:
+        if any(is_bake_track(t) for t in anim.nla_tracks):
             return
         anim.action_blend_type = "COMBINE"
         track = anim.nla_tracks.new()
@@ -141,15 +141,21 @@ class ActionWriter:
             self.n_keys += n
 
 
+def is_bake_track(track: bpy.types.NlaTrack) -> bool:
+    """A track the add-on made: every strip plays a bake Action (track names need not be unique, so a user's
+    own track called "TT Bake" is not)."""
+    return len(track.strips) > 0 and all(
+        s.action is not None and s.action.get(BAKE_TAG) for s in track.strips
+    )
+
+
 def bake_actions(obj: bpy.types.Object) -> list[bpy.types.Action]:
     """The add-on's bake Actions `obj` plays: on its "TT Bake" track (or, from a bake before the NLA
     tracks, as its active Action)."""
     anim = obj.animation_data
     if anim is None:
         return []
-    out = [
-        s.action for t in anim.nla_tracks if t.name == TRACK_NAME for s in t.strips if s.action is not None
-    ]
+    out = [s.action for t in anim.nla_tracks if is_bake_track(t) for s in t.strips]
     if anim.action is not None and anim.action.get(BAKE_TAG):
         out.append(anim.action)
     return list(dict.fromkeys(out))
@@ -160,7 +166,7 @@ def clear_bake(obj: bpy.types.Object) -> None:
     anim = obj.animation_data
     if anim is None:
         return
-    for track in [t for t in anim.nla_tracks if t.name == TRACK_NAME]:
+    for track in [t for t in anim.nla_tracks if is_bake_track(t)]:
         anim.nla_tracks.remove(track)
     if anim.action is not None and anim.action.get(BAKE_TAG):
         anim.action = None

@@ -206,3 +206,26 @@ def test_user_rig_keeps_its_own_action_and_reports_missing_bones(scene, humanoid
     with pytest.raises(RuntimeError, match="no bone 'mixamorig:LeftForeArm' \\(for body 'left_lower_arm'\\)"):
         bpy.ops.tabletennis.bake()
     assert own.name in bpy.data.actions
+
+
+def test_a_users_own_track_named_like_the_bakes_is_left_alone(scene, humanoid_recording: Path) -> None:
+    """The add-on knows its bake track by its Actions, not by the name "TT Bake" (NLA track names need not be
+    unique: a user's may have it too)."""
+    arm = user_rig(scene)
+    arm.keyframe_insert("location", frame=1)
+    arm.keyframe_insert("location", frame=20)
+    own = arm.animation_data.action
+    arm.animation_data.action = None
+    track = arm.animation_data.nla_tracks.new()
+    track.name = "TT Bake"
+    track.strips.new("user strip", 1, own)
+    s = scene.tabletennis
+    s.player_0.rig = arm
+    s.recording_path = str(humanoid_recording)
+    for _ in range(2):  # a bake and a re-bake
+        assert bpy.ops.tabletennis.bake() == {"FINISHED"}, s.status
+        tracks = list(arm.animation_data.nla_tracks)
+        assert len(tracks) == 2 and track in tracks and track.name == "TT Bake"
+        assert [strip.action for strip in track.strips] == [own] and not own.get("tts_bake")
+        (bake,) = [t for t in tracks if t != track]
+        assert bake.strips and all(strip.action.get("tts_bake") for strip in bake.strips)
