@@ -60,10 +60,13 @@ def remove_object(obj: bpy.types.Object) -> None:
 def material(
     name: str, rgba: tuple[float, float, float, float], roughness: float = 0.5
 ) -> bpy.types.Material:
-    """A Principled material (reused by name) whose viewport colour matches, for Workbench renders."""
-    mat = bpy.data.materials.get(name)
+    """A Principled material whose viewport colour matches, for Workbench renders: the add-on's own `name`
+    made earlier (found by its tag, so a user's material of that name is never used), else a new one."""
+    role = f"material {name}"
+    mat = next((m for m in bpy.data.materials if m.get(ROLE) == role and m.library is None), None)
     if mat is None:
         mat = bpy.data.materials.new(name)
+        mat[ROLE] = role
         if bpy.app.version < (5, 0, 0):
             mat.use_nodes = True  # always on from 5.0, where the property is deprecated
         bsdf = mat.node_tree.nodes.get("Principled BSDF")

@@ -227,3 +227,28 @@ def test_an_animators_key_over_the_bake_survives_a_rebake(scene, rally_recording
     scene.frame_set(frame + 1)
     scene.frame_set(frame)
     assert ball.matrix_world.translation.z == pytest.approx(edited_z, abs=1e-5)  # and still does
+
+
+def test_the_users_things_named_like_the_addons_keep_their_names_places_and_looks(
+    scene, rally_recording: Path
+) -> None:
+    """A user's "TT Ball", "TT Table" material and "Table Tennis" collection: the add-on makes its own
+    beside them (found again by its tag on a re-bake), and never renames, moves, keys or uses them."""
+    ball = bpy.data.objects.new("TT Ball", bpy.data.meshes.new("user ball mesh"))
+    ball.location = (3.0, 2.0, 1.0)
+    scene.collection.objects.link(ball)
+    green = bpy.data.materials.new("TT Table")
+    green.diffuse_color = (0.0, 1.0, 0.0, 1.0)
+    own = bpy.data.collections.new("Table Tennis")
+    scene.collection.children.link(own)
+    assert bpy.ops.tabletennis.create_arena() == {"FINISHED"}
+    _bake(scene, rally_recording)
+    _bake(scene, rally_recording)
+    ours = [o for o in scene.objects if o.get("tts_role") == "ball"]
+    assert len(ours) == 1 and ours[0] != ball and ours[0].name.startswith("TT Ball.")
+    assert baked_action(ours[0]) is not None
+    assert ball.name == "TT Ball" and tuple(ball.location) == (3.0, 2.0, 1.0) and ball.animation_data is None
+    assert green.name == "TT Table" and tuple(green.diffuse_color) == (0.0, 1.0, 0.0, 1.0)
+    table = next(o for o in scene.objects if o.get("tts_role") == "arena_table")
+    assert green not in list(table.data.materials)
+    assert own.name == "Table Tennis" and len(own.all_objects) == 0
