@@ -116,10 +116,16 @@ class TABLETENNIS_OT_bake(bpy.types.Operator):
             settings.status = f"Bake failed: {e}"
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
-        if scene_parts.find(context.scene, "arena_table") is None:
-            # Not made unasked (the user may have a table of their own), but said.
+        restored = scene_parts.restore_arena(context.scene) if settings.bake_arena else []
+        if restored:
             result.warnings.append(
-                "the scene has no table (the add-on's arena): Create Arena adds table, net and floor"
+                f"added the arena's {', '.join(restored)}, missing from the scene (untick Bake > Arena to bake "
+                "without)"
+            )
+        elif scene_parts.find(context.scene, "arena_table") is None:
+            result.warnings.append(
+                "the scene has no table (the add-on's arena; Bake > Arena is off): Create Arena adds table, "
+                "net and floor"
             )
         settings.status = f"Baked {result.n_keys} keys, frames {result.frame_start}-{result.frame_end} in {result.seconds:.2f} s"
         if result.warnings:

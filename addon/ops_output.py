@@ -263,6 +263,11 @@ class TABLETENNIS_OT_export_action_clip(bpy.types.Operator):
 
     def execute(self, context):
         scene = context.scene
+        refused = props.non_finite(self.properties, "Export Skill Clip")
+        if refused:
+            scene.tabletennis.status = "Clip not written: " + "; ".join(refused)
+            self.report({"ERROR"}, scene.tabletennis.status)
+            return {"CANCELLED"}
         try:
             request, qpos = self._sample(context)
             path, notes = _write_clip(context, request, qpos, self.filepath)

@@ -163,7 +163,7 @@ class TABLETENNIS_PT_bake(_Panel, bpy.types.Panel):
         col.prop(settings, "set_frame_range")
         layout.label(text="Bake")
         grid = layout.grid_flow(columns=3, align=True)
-        for part in ("players", "paddles", "ball", "markers", "score"):
+        for part in ("players", "paddles", "ball", "markers", "score", "arena"):
             grid.prop(settings, f"bake_{part}", toggle=True)
 
 

@@ -49,19 +49,31 @@ def _is_armature(_self, obj: bpy.types.Object) -> bool:
 
 HEIGHT_RANGE_M = (1.4, 2.1)  # the humanoid's heights the simulation builds
 OUTPUT_FLOATS = ("progress",)  # set by the add-on itself
+FLOAT_MAX = 3.4028234663852886e38  # an infinity set on a property without a range is stored as this
 
 
-def non_finite(group: bpy.types.PropertyGroup, owner: str) -> list[str]:
-    """`owner: <Name> is nan` for each float setting of `group` that is not a finite number (Blender clamps
-    infinities to a property's range but lets NaN through to the simulation)."""
+def is_number(value: float) -> bool:
+    """Not NaN and not infinite (nor the largest float, where Blender stores an infinity)."""
+    return math.isfinite(value) and abs(value) < FLOAT_MAX
+
+
+def value_text(value: float) -> str:
+    """A setting's value as the refusals show it: 'nan', 'inf' or '-inf' for those, else the number."""
+    return f"{value:g}" if is_number(value) or math.isnan(value) else ("inf" if value > 0 else "-inf")
+
+
+def non_finite(group: bpy.types.bpy_struct, owner: str) -> list[str]:
+    """`owner: <Name> is nan; set a number` for each float setting of `group` (a property group, or an
+    operator's properties) that is NaN or infinite. Blender turns an infinity into the property's range
+    (the largest float where it has none) but lets NaN through to the simulation."""
     out = []
     for prop in group.bl_rna.properties:
         if prop.type != "FLOAT" or prop.identifier in OUTPUT_FLOATS:
             continue
         value = getattr(group, prop.identifier)
         values = list(value) if getattr(prop, "is_array", False) else [value]
-        if not all(math.isfinite(v) for v in values):
-            out.append(f"{owner}: {prop.name} is {', '.join(f'{v:g}' for v in values)}; set a number")
+        if not all(is_number(v) for v in values):
+            out.append(f"{owner}: {prop.name} is {', '.join(value_text(v) for v in values)}; set a number")
     return out
 
 
@@ -363,6 +375,13 @@ class TTS_Settings(bpy.types.PropertyGroup):
         name="Markers", description="Timeline markers at serves, hits, bounces and points", default=True
     )
     bake_score: BoolProperty(name="Score", description="The animated score text above the net", default=True)
+    bake_arena: BoolProperty(
+        name="Arena",
+        description="Make the add-on's floor, table and net again where they are missing from the scene "
+        "(deleted, or never made), and say so; only the missing ones, nothing else is touched. Off: bake "
+        "without them",
+        default=True,
+    )
     bake_after_simulate: BoolProperty(
         name="Bake when done",
         description="Bake the recording as soon as the simulation finishes",

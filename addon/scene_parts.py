@@ -97,52 +97,57 @@ def _tag(obj: bpy.types.Object, role: str, coll: bpy.types.Collection) -> bpy.ty
     return obj
 
 
-def build_arena(scene: bpy.types.Scene) -> list[bpy.types.Object]:
-    """Floor, table (top, lines, legs) and net from sim_backend.world.dimensions; replaces an earlier arena."""
+def build_arena(scene: bpy.types.Scene, missing_only: bool = False) -> list[bpy.types.Object]:
+    """Floor, table (top, lines, legs) and net from sim_backend.world.dimensions; replaces an earlier arena,
+    or with `missing_only` makes only the parts the scene lacks (the others are left as they are)."""
     ensure_sim_backend()
     from sim_backend.world.dimensions import FLOOR, NET, TABLE
 
-    for obj in owned(scene):
-        if obj[ROLE].startswith("arena_"):
-            remove_object(obj)
-    coll = collection(scene, "Arena")
-    table_mat = material("TT Table", (0.02, 0.16, 0.38, 1.0), 0.4)
-    line_mat = material("TT Line", (0.95, 0.95, 0.95, 1.0))
-    leg_mat = material("TT Leg", (0.05, 0.05, 0.05, 1.0))
-    floor_mat = material("TT Floor", (0.42, 0.16, 0.12, 1.0), 0.7)
-    net_mat = material("TT Net", (0.9, 0.9, 0.92, 1.0))
+    present = {o[ROLE] for o in owned(scene) if o[ROLE].startswith("arena_")}
+    if not missing_only:
+        for obj in owned(scene):
+            if obj[ROLE].startswith("arena_"):
+                remove_object(obj)
+        present = set()
+    table = ("TT Table", (0.02, 0.16, 0.38, 1.0), 0.4)
+    line = ("TT Line", (0.95, 0.95, 0.95, 1.0), 0.5)
+    leg = ("TT Leg", (0.05, 0.05, 0.05, 1.0), 0.5)
+    floor = ("TT Floor", (0.42, 0.16, 0.12, 1.0), 0.7)
+    net = ("TT Net", (0.9, 0.9, 0.92, 1.0), 0.5)
     L, W, top, th = TABLE.length_m, TABLE.width_m, TABLE.surface_z_m, TABLE.top_thickness_m
     parts = [
-        ("arena_floor", "TT Floor", (FLOOR.length_m, FLOOR.width_m, 0.01), (0, 0, -0.005), floor_mat),
-        ("arena_table", "TT Table", (L, W, th), (0, 0, top - th / 2), table_mat),
+        ("arena_floor", "TT Floor", (FLOOR.length_m, FLOOR.width_m, 0.01), (0, 0, -0.005), floor),
+        ("arena_table", "TT Table", (L, W, th), (0, 0, top - th / 2), table),
     ]
     # White lines: edges 2 cm, centre line 3 mm, a hair above the surface so they show.
     lz = top + 0.0005
     parts += [
-        ("arena_line_side_0", "TT Line Side 0", (L, 0.02, 0.001), (0, -(W / 2 - 0.01), lz), line_mat),
-        ("arena_line_side_1", "TT Line Side 1", (L, 0.02, 0.001), (0, W / 2 - 0.01, lz), line_mat),
-        ("arena_line_end_0", "TT Line End 0", (0.02, W, 0.001), (-(L / 2 - 0.01), 0, lz), line_mat),
-        ("arena_line_end_1", "TT Line End 1", (0.02, W, 0.001), (L / 2 - 0.01, 0, lz), line_mat),
-        ("arena_line_centre", "TT Line Centre", (L, 0.003, 0.001), (0, 0, lz), line_mat),
+        ("arena_line_side_0", "TT Line Side 0", (L, 0.02, 0.001), (0, -(W / 2 - 0.01), lz), line),
+        ("arena_line_side_1", "TT Line Side 1", (L, 0.02, 0.001), (0, W / 2 - 0.01, lz), line),
+        ("arena_line_end_0", "TT Line End 0", (0.02, W, 0.001), (-(L / 2 - 0.01), 0, lz), line),
+        ("arena_line_end_1", "TT Line End 1", (0.02, W, 0.001), (L / 2 - 0.01, 0, lz), line),
+        ("arena_line_centre", "TT Line Centre", (L, 0.003, 0.001), (0, 0, lz), line),
     ]
     inset = TABLE.leg_inset_m
     for i, (sx, sy) in enumerate(((-1, -1), (-1, 1), (1, -1), (1, 1))):
         centre = (sx * (L / 2 - inset), sy * (W / 2 - 0.15), (top - th) / 2)
-        parts.append((f"arena_leg_{i}", f"TT Leg {i}", (0.05, 0.05, top - th), centre, leg_mat))
-    net_len = NET.length_m(TABLE)
-    parts.append(
-        (
-            "arena_net",
-            "TT Net",
-            (NET.thickness_m, net_len, NET.height_m),
-            (0, 0, top + NET.height_m / 2),
-            net_mat,
-        )
-    )
-    coll_objs = []
-    for role, name, size, centre, mat in parts:
-        coll_objs.append(_tag(bpy.data.objects.new(name, _box(name, size, centre, mat)), role, coll))
-    return coll_objs
+        parts.append((f"arena_leg_{i}", f"TT Leg {i}", (0.05, 0.05, top - th), centre, leg))
+    net_size = (NET.thickness_m, NET.length_m(TABLE), NET.height_m)
+    parts.append(("arena_net", "TT Net", net_size, (0, 0, top + NET.height_m / 2), net))
+    missing = [part for part in parts if part[0] not in present]
+    coll = collection(scene, "Arena") if missing else None
+    return [
+        _tag(bpy.data.objects.new(name, _box(name, size, centre, material(*mat))), role, coll)
+        for role, name, size, centre, mat in missing
+    ]
+
+
+def restore_arena(scene: bpy.types.Scene) -> list[str]:
+    """Make again the arena's parts missing from `scene`; returns what they are to the user, in this order:
+    "table" (its top, lines or legs), "net", "floor" (empty when nothing was missing)."""
+    made = {o[ROLE].removeprefix("arena_").split("_")[0] for o in build_arena(scene, missing_only=True)}
+    pieces = {"table": "table", "line": "table", "leg": "table", "net": "net", "floor": "floor"}
+    return [p for p in ("table", "net", "floor") if p in {pieces[m] for m in made}]
 
 
 def _uv_sphere_mesh(name: str, radius: float, mats: list) -> bpy.types.Mesh:

@@ -53,6 +53,12 @@ def shot_problem(shot: props.TTS_Shot) -> str | None:
     """Why the shot's target can't be played, or None."""
     table = _table()
     x, y = props.shot_target_xy(shot)
+    if not (props.is_number(x) and props.is_number(y)):
+        # The stored target is checked with the other settings (props.non_finite); this is its empty's.
+        if shot.target_object is None:
+            return None
+        shown = ", ".join(props.value_text(v) for v in (x, y))
+        return f"target empty {shot.target_object.name!r} is at x, y = {shown}; move it onto the table"
     where = f"target ({x:.2f}, {y:.2f}) m"
     if abs(x) > table.half_length_m or abs(y) > table.half_width_m:
         return f"{where} is off the table (|x| at most {table.half_length_m:.2f}, |y| at most {table.half_width_m:.3f})"

@@ -6,6 +6,8 @@ own arrays and events, and hand computations of the rally camera's lag.
 
 from __future__ import annotations
 
+import math
+import re
 from pathlib import Path
 
 import bpy
@@ -120,33 +122,106 @@ def test_a_learned_strategy_plays_with_its_style_and_one_not_installed_is_refuse
     assert not (tmp_path / "never.npz").exists()
 
 
-def test_a_setting_that_is_not_a_number_is_refused_by_name(scene, tmp_path: Path) -> None:
-    """Blender clamps an infinity to a property's range but keeps NaN: each is refused before a run."""
+def _float_settings(s) -> list:
+    """(group, the owner refusals name, property) for every float setting Simulate reads."""
+    groups = (
+        (s, "Simulation settings"),
+        (s.player_0, "player 0"),
+        (s.player_1, "player 1"),
+        (s.shots[0], "Shot 1"),
+    )
+    return [
+        (group, owner, prop)
+        for group, owner in groups
+        for prop in group.bl_rna.properties
+        if prop.type == "FLOAT" and prop.identifier != "progress"  # the add-on's own output
+    ]
+
+
+def test_every_float_setting_refuses_nan_and_infinity_by_name(scene, tmp_path: Path) -> None:
+    """NaN is refused by name before a run; an infinity is clamped by Blender to the property's range
+    where it has one (a valid setting), and refused by name where it has none."""
     s = scene.tabletennis
     s.recording_path = str(tmp_path / "never.npz")
-    s.rate_hz = float("nan")
-    s.player_0.height_m = float("nan")
     bpy.ops.tabletennis.shot_add()
-    s.shots[0].target = (float("nan"), 0.2)
-    with pytest.raises(RuntimeError, match="Simulation settings: Rate is nan; set a number") as refused:
-        bpy.ops.tabletennis.simulate()
-    assert "player 0: Height is nan" in str(refused.value) and "Shot 1: Target is nan, 0.2" in str(
-        refused.value
-    )
+    settings = _float_settings(s)
+    # Rate, serve depth and side, toss height; 7 per player (height, 4 strategy knobs, 2 noises); a target.
+    assert len(settings) == 4 + 2 * 7 + 1
+    clamped = 0
+    for group, owner, prop in settings:
+        default = getattr(group, prop.identifier)
+        default = tuple(default) if prop.is_array else default
+        for bad, shown in ((math.nan, "nan"), (math.inf, "inf"), (-math.inf, "-inf")):
+            setattr(group, prop.identifier, (bad, *default[1:]) if prop.is_array else bad)
+            stored = getattr(group, prop.identifier)
+            stored = stored[0] if prop.is_array else stored
+            bound = prop.hard_max if bad > 0 else prop.hard_min
+            if not math.isnan(bad) and abs(bound) < 3.4e38:
+                assert stored == pytest.approx(bound), (owner, prop.name, bad)
+                clamped += 1
+            else:
+                with pytest.raises(RuntimeError, match=re.escape(f"{owner}: {prop.name} is {shown}")):
+                    bpy.ops.tabletennis.simulate()
+            setattr(group, prop.identifier, default)
+    assert clamped == 2 * (len(settings) - 1)  # every setting but the shot's target has a range
     assert not (tmp_path / "never.npz").exists()
-    s.rate_hz, s.player_0.height_m = float("inf"), 1.8  # an infinity is clamped to the range: no refusal
-    assert s.rate_hz == type(s).bl_rna.properties["rate_hz"].hard_max
 
 
-def test_a_bake_into_a_scene_without_the_arena_says_so(scene, rally_recording: Path) -> None:
-    """The table is not made unasked (a user may have their own), but the bake says it is missing."""
+def test_a_target_empty_at_nan_or_infinity_is_refused_before_a_run(scene, tmp_path: Path) -> None:
+    s = scene.tabletennis
+    s.recording_path = str(tmp_path / "never.npz")
+    bpy.ops.tabletennis.shot_add()
+    empty = s.shots[0].target_object
+    for bad, shown in ((math.nan, "nan"), (math.inf, "inf"), (-math.inf, "-inf")):
+        empty.location.x = bad
+        refusal = f"Shot 1: target empty {empty.name!r} is at x, y = {shown}, 0.3; move it onto the table"
+        with pytest.raises(RuntimeError, match=re.escape(refusal)):
+            bpy.ops.tabletennis.simulate()
+    assert not (tmp_path / "never.npz").exists()
+
+
+def test_export_skill_clip_refuses_a_contact_frame_that_is_not_a_number(scene, tmp_path: Path) -> None:
+    for bad, shown in ((math.nan, "nan"), (math.inf, "inf")):
+        with pytest.raises(RuntimeError, match=re.escape(f"Export Skill Clip: Contact frame is {shown}")):
+            bpy.ops.tabletennis.export_action_clip(contact_frame=bad, filepath=str(tmp_path / "clip.npz"))
+    assert not (tmp_path / "clip.npz").exists()
+
+
+def _arena(scene) -> dict:
+    return {o["tts_role"]: o for o in scene.objects if o.get("tts_role", "").startswith("arena_")}
+
+
+def test_a_bake_makes_again_the_arena_parts_the_user_deleted_and_only_those(
+    scene, rally_recording: Path
+) -> None:
     s = scene.tabletennis
     s.recording_path = str(rally_recording)
+    assert bpy.ops.tabletennis.create_arena() == {"FINISHED"}
+    arena = _arena(scene)
+    assert len(arena) == 12  # floor, table top, 5 lines, 4 legs, net
+    floor = arena["arena_floor"]
+    floor.location.z = -0.25  # the user's edit of a part that is still there
+    for role in ("arena_table", "arena_net", "arena_leg_2"):
+        bpy.data.objects.remove(arena[role])
+    assert bpy.ops.tabletennis.bake() == {"FINISHED"}
+    assert "added the arena's table, net, missing from the scene (untick Bake > Arena" in s.status
+    again = _arena(scene)
+    assert set(again) == set(arena) and again["arena_floor"] == floor and floor.location.z == -0.25
+    # The table and net as the rules have them: 2.74 x 1.525 m, surface 0.76 m; net 15.25 cm above it.
+    table = np.array([again["arena_table"].matrix_world @ v.co for v in again["arena_table"].data.vertices])
+    assert np.ptp(table[:, 0]) == pytest.approx(2.74) and np.ptp(table[:, 1]) == pytest.approx(1.525)
+    assert table[:, 2].max() == pytest.approx(SURFACE_Z_M)
+    net = np.array([v.co for v in again["arena_net"].data.vertices])
+    assert net[:, 2].max() == pytest.approx(SURFACE_Z_M + 0.1525)
+    n_objects = len(scene.objects)
+    assert bpy.ops.tabletennis.bake() == {"FINISHED"}
+    assert "added the arena" not in s.status and len(scene.objects) == n_objects
+    # Bake > Arena off: nothing is made, and the bake says the table is missing.
+    s.bake_arena = False
+    bpy.data.objects.remove(again["arena_table"])
     assert bpy.ops.tabletennis.bake() == {"FINISHED"}
     assert "the scene has no table" in s.status and "Create Arena" in s.status
-    assert bpy.ops.tabletennis.create_arena() == {"FINISHED"}
-    assert bpy.ops.tabletennis.bake() == {"FINISHED"}
-    assert "no table" not in s.status
+    assert "arena_table" not in _arena(scene)
 
 
 def test_a_missing_controller_bundle_is_refused_by_name(scene, tmp_path: Path) -> None:
