@@ -518,16 +518,62 @@ def _bake_markers(scene: bpy.types.Scene, rec, to_frame) -> None:
     scene[MARKERS_PROP] = json.dumps(made)
 
 
-def point_segments(rec, to_frame) -> list[tuple[float, float]]:
-    """The frames of each point (first, last), for a strip each: a point runs until the next one's frames
-    begin, `between_points_s` after the event that ended it (one segment when there is no such event)."""
+TRAIL_BALLS = 6  # the ball's trail: this many smaller balls behind it
+TRAIL_STEP_S = 1.0 / 120.0  # each this much later on the ball's path than the one before
+
+
+def trail_keys(rec, t: np.ndarray, pos: np.ndarray, lag_s: float) -> np.ndarray:
+    """Where a trail ball is at key times `t`: on the ball's keyed path (`pos` at `t`) `lag_s` earlier, but
+    never before its point began (at a cut the trail starts again on the ball, not across the jump)."""
+    begins = rec.time[point_starts(rec)]
+    first = begins[np.searchsorted(begins, t + 1e-9, side="right") - 1]
+    back = np.maximum(t - lag_s, first)
+    return np.column_stack([np.interp(back, t, pos[:, i]) for i in range(3)])
+
+
+def point_starts(rec) -> list[int]:
+    """The sample at which each point begins: 0, then for each later serve the first sample of the ball
+    held still in the server's hand before it. The simulation puts the players back at their ready
+    stance on that sample (the jump a strip must not contain); where a recording holds no ball still
+    before a serve, `between_points_s` after the event that ended the point before it."""
     after = float(rec.meta.get("settings", {}).get("between_points_s", 0.0))
-    t0, t1 = float(rec.time[0]), float(rec.time[-1])
-    cuts = [min(float(e["t"]) + after, t1) for e in rec.events if e["kind"] in ("point", "let", "void")]
-    edges = [t0, *sorted(c for c in cuts if t0 < c < t1), t1]
-    edges = [e for i, e in enumerate(edges) if i == 0 or e - edges[i - 1] > 1e-6]
-    frames = [float(to_frame(e)) for e in edges]
-    return list(zip(frames[:-1], frames[1:], strict=True)) or [(frames[0], frames[0] + 1)]
+    starts, ended = [0], None
+    for e in rec.events:
+        if e["kind"] in ("point", "let", "void"):
+            ended = float(e["t"])
+        elif e["kind"] == "serve" and ended is not None:
+            k = int(np.searchsorted(rec.time, float(e["t"]) - 1e-6))
+            if k >= rec.n_frames:
+                break
+            held = k
+            while held > starts[-1] + 1 and np.allclose(rec.ball_pos[held - 1], rec.ball_pos[k], atol=1e-9):
+                held -= 1
+            if held == k:  # no held ball: the old rule
+                held = int(np.searchsorted(rec.time, ended + after - 1e-9))
+            if starts[-1] < held < rec.n_frames:
+                starts.append(held)
+            ended = None
+    return starts
+
+
+STRIP_END_FRAMES = 0.01  # a strip with a point after it ends this much before its own last key
+
+
+def point_segments(rec, to_frame) -> list[tuple[float, float]]:
+    """The frames of each point (first, last), for a strip each: from its first sample (`point_starts`) to
+    the sample before the next point's; the last runs to the recording's end. Between two strips (one
+    sample interval) the earlier one holds, so no strip interpolates across the players' jump back to
+    their ready stance."""
+    starts = point_starts(rec)
+    ends = [s - 1 for s in starts[1:]] + [rec.n_frames - 1]
+    out = [
+        (float(to_frame(rec.time[a])), float(to_frame(rec.time[b])))
+        for a, b in zip(starts, ends, strict=True)
+    ]
+    # Evaluated at exactly its end, a strip with a gap after it showed a generated Rigify rig in the pose past
+    # its last key (the jump; tests/addon/test_rigify.py); ended STRIP_END_FRAMES sooner it shows the
+    # point's own, and its hold over the gap moves nothing.
+    return [(a, b - STRIP_END_FRAMES if k + 1 < len(out) else b) for k, (a, b) in enumerate(out)]
 
 
 def check_frame_range(rec, fps: float, frame_start: int) -> tuple[int, int]:
@@ -550,11 +596,14 @@ def bake(
     set_frame_range: bool = True,
     parts: tuple[str, ...] = PARTS,
     fps: float | None = None,
+    ball_scale: float = 1.0,
+    ball_trail: bool = False,
 ) -> BakeResult:
     """Bake `rec` into the scene: the add-on's own objects (made when missing) and any user rigs given.
 
     Only the `parts` named are baked; the others are left as they are (an earlier bake of them stays).
     `fps` (when given) becomes the scene's frame rate. Nothing changes when the frame range is invalid.
+    `ball_scale` draws the ball that much larger than life; `ball_trail` gives it a trail (`trail_keys`).
     """
     t_start = time.perf_counter()
     unknown = set(parts) - set(PARTS)
@@ -576,8 +625,16 @@ def bake(
         return frames_of(t, t0, fps, frame_start)
 
     arena = rec.meta["arena"]
-    ball = scene_parts.ball(scene, float(arena["ball"]["radius_m"])) if "ball" in parts else None
+    radius = float(arena["ball"]["radius_m"])
+    ball = scene_parts.ball(scene, radius) if "ball" in parts else None
     targets: list[bpy.types.Object] = [ball] if ball else []
+    trail: list[bpy.types.Object] = []
+    if ball is not None:
+        ghosts = [o for o in scene_parts.owned(scene) if o[scene_parts.ROLE].startswith("ball_trail_")]
+        old_trail = keys.previous_bake_actions(ghosts)
+        trail = scene_parts.ball_trail(scene, radius, TRAIL_BALLS if ball_trail else 0)
+        keys.remove_unused(old_trail - keys.previous_bake_actions(trail))
+        targets += trail
     paddles = (
         [scene_parts.paddle(scene, p, arena["paddle"]) for p in range(rec.n_players)]
         if "paddles" in parts
@@ -646,6 +703,13 @@ def bake(
         t, pos, quat = ball_keys(rec, MIN_KEY_GAP_FRAMES / fps)
         writer.curves(bag, "location", to_frame(t), pos, group="Ball")
         writer.curves(bag, "rotation_quaternion", to_frame(t), quat, group="Ball")
+        ball.scale = (ball_scale,) * 3
+        for j, ghost in enumerate(trail, start=1):
+            ghost.scale = (ball_scale * (1.0 - j / (TRAIL_BALLS + 2)),) * 3  # smaller further back
+            bag = writer.bind(ghost)
+            writer.curves(
+                bag, "location", to_frame(t), trail_keys(rec, t, pos, j * TRAIL_STEP_S), group="Trail"
+            )
     for p, obj in enumerate(paddles):
         carrier = carriers.get(p)
         if carrier is not None:  # in a user rig's hand: no world keys

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import bpy
 
-from . import bake, cameras, prefs, props, rig, scene_parts, shots, worker
+from . import bake, cameras, glide_back, prefs, props, rig, scene_parts, shots, worker
 from .backend import ensure_sim_backend, load_recording
 
 
@@ -45,6 +45,8 @@ def character_targets(settings: props.TTS_Settings) -> dict[int, bake.CharacterT
 def bake_file(context: bpy.types.Context, path: Path) -> bake.BakeResult:
     settings = context.scene.tabletennis
     rec = load_recording(path)
+    if settings.between_points == "GLIDE":
+        rec = glide_back.glide_back(rec)
     parts = tuple(p for p in bake.PARTS if getattr(settings, f"bake_{p}"))
     if not parts:
         raise ValueError("nothing to bake: tick at least one of players, paddles, ball, markers, score")
@@ -56,8 +58,13 @@ def bake_file(context: bpy.types.Context, path: Path) -> bake.BakeResult:
         set_frame_range=settings.set_frame_range,
         parts=parts,
         fps=None if settings.frame_rate == "SCENE" else float(settings.frame_rate),
+        ball_scale=settings.ball_scale,
+        ball_trail=settings.ball_trail,
     )
     cameras.update_rally_camera(context.scene, rec, settings.frame_start)
+    if cameras.FOCUS_PROP in context.scene:  # a new bake frames whole points again
+        del context.scene[cameras.FOCUS_PROP]
+    cameras.update_framing(context.scene, rec, settings.frame_start, settings.between_points == "CUT")
     return result
 
 
@@ -84,7 +91,7 @@ def simulate_problems(settings: props.TTS_Settings) -> list[str]:
 
 
 class TABLETENNIS_OT_create_arena(bpy.types.Operator):
-    """Add the floor, the table and the net (replacing an arena made earlier) and a sun"""
+    """Add the floor, the table and the net (replacing an arena made earlier), a sun, a lit world where the scene has none, and a camera where it has none"""
 
     bl_idname = "tabletennis.create_arena"
     bl_label = "Create Arena"
@@ -92,10 +99,11 @@ class TABLETENNIS_OT_create_arena(bpy.types.Operator):
 
     def execute(self, context):
         scene_parts.build_arena(context.scene)
+        settings = context.scene.tabletennis
         cameras.add_light(context.scene)
-        cameras.add_world(context.scene)
+        cameras.add_world(context.scene, replace=settings.use_addon_world)
         if context.scene.camera is None:
-            cameras.add_camera_rig(context.scene, context.scene.tabletennis.camera_rig)
+            cameras.add_camera_rig(context.scene, settings.camera_rig, player=settings.camera_player)
         self.report({"INFO"}, "Arena created")
         return {"FINISHED"}
 
@@ -117,7 +125,10 @@ class TABLETENNIS_OT_bake(bpy.types.Operator):
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
         restored = scene_parts.restore_arena(context.scene) if settings.bake_arena else []
-        if restored:
+        if restored:  # the arena made again: its light and (where the scene has none) its world too
+            if scene_parts.find(context.scene, "light_sun") is None:
+                cameras.add_light(context.scene)
+            cameras.add_world(context.scene)
             result.warnings.append(
                 f"added the arena's {', '.join(restored)}, missing from the scene (untick Bake > Arena to bake "
                 "without)"

@@ -7,7 +7,7 @@ from pathlib import Path
 import bpy
 import numpy as np
 
-from . import cameras, clip_export, clip_writer, prefs, props, rig, scene_parts, worker
+from . import bake, cameras, clip_export, clip_writer, glide_back, prefs, props, rig, scene_parts, worker
 from .backend import ensure_sim_backend, load_recording
 from .ops import character_targets, recording_path
 
@@ -52,17 +52,23 @@ class TABLETENNIS_OT_add_camera(bpy.types.Operator):
     def execute(self, context):
         settings = context.scene.tabletennis
         rec = None
-        if cameras.RIGS[settings.camera_rig][2] == "rally":
-            path = recording_path(settings)
-            if not path.exists():
+        path = recording_path(settings)
+        framed = settings.camera_rig in cameras.FRAMED
+        if framed or cameras.RIGS[settings.camera_rig][2] == "rally":
+            if not path.exists() and not framed:
                 self.report({"ERROR"}, f"The rally camera follows a recording: {path} does not exist yet")
                 return {"CANCELLED"}
             try:
-                rec = load_recording(path)
+                rec = load_recording(path) if path.exists() else None  # framed rigs: framed on it when there
             except (OSError, ValueError) as e:
                 self.report({"ERROR"}, str(e))
                 return {"CANCELLED"}
-        cameras.add_camera_rig(context.scene, settings.camera_rig, rec, settings.frame_start)
+        cuts = settings.between_points == "CUT"
+        if rec is not None and not cuts:
+            rec = glide_back.glide_back(rec)
+        cameras.add_camera_rig(
+            context.scene, settings.camera_rig, rec, settings.frame_start, settings.camera_player, cuts
+        )
         return {"FINISHED"}
 
 
@@ -81,7 +87,7 @@ class TABLETENNIS_OT_render(bpy.types.Operator):
         scene = context.scene
         settings = scene.tabletennis
         if scene.camera is None:
-            cameras.add_camera_rig(scene, settings.camera_rig)
+            cameras.add_camera_rig(scene, settings.camera_rig, player=settings.camera_player)
         configure_render(scene, engine_id(settings.render_engine), settings.render_samples)
         folder = Path(bpy.path.abspath(settings.render_path or "//render/"))
         folder.mkdir(parents=True, exist_ok=True)
@@ -101,6 +107,88 @@ class TABLETENNIS_OT_render(bpy.types.Operator):
             scene.render.filepath = str(folder / f"frame_{scene.frame_current:04d}.png")
             bpy.ops.render.render(write_still=True)
             settings.status = f"Rendered {scene.render.filepath}"
+        self.report({"INFO"}, settings.status)
+        return {"FINISHED"}
+
+
+def _point_frames(scene: bpy.types.Scene, rec, frame_start: int) -> list[tuple[int, int]]:
+    """Each point's whole frames (first, last) as baked: from its first frame to the frame before the next
+    point's first (the cut)."""
+    fps = scene.render.fps / scene.render.fps_base
+    segments = bake.point_segments(rec, lambda t: bake.frames_of(t, float(rec.time[0]), fps, frame_start))
+    firsts = [int(np.ceil(a - 1e-6)) for a, _ in segments]
+    lasts = [f - 1 for f in firsts[1:]] + [int(np.floor(segments[-1][1] + 1e-6))]
+    return list(zip(firsts, lasts, strict=True))
+
+
+class TABLETENNIS_OT_render_rally(bpy.types.Operator):
+    """Render one rally (point) of the recording: the frame range set to its frames, then Render Animation"""
+
+    bl_idname = "tabletennis.render_rally"
+    bl_label = "Render Rally"
+    bl_options = {"REGISTER"}
+
+    rally: bpy.props.IntProperty(name="Rally", description="Which rally, 1 = the first", default=1, min=1)
+
+    def execute(self, context):
+        scene = context.scene
+        settings = scene.tabletennis
+        try:
+            rec = load_recording(recording_path(settings))
+        except (OSError, ValueError) as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        points = _point_frames(scene, rec, settings.frame_start)
+        if self.rally > len(points):
+            self.report({"ERROR"}, f"rally {self.rally}: the recording has {len(points)}")
+            return {"CANCELLED"}
+        scene.frame_start, scene.frame_end = points[self.rally - 1]
+        return bpy.ops.tabletennis.render(animation=True)
+
+
+class TABLETENNIS_OT_frame_hit(bpy.types.Operator):
+    """Frame one hit: the frame range becomes 0.6 s before to 0.4 s after it (within its point), the current frame the hit's, and a framed camera tightens to what that window holds"""
+
+    bl_idname = "tabletennis.frame_hit"
+    bl_label = "Frame Hit"
+    bl_options = {"REGISTER", "UNDO"}
+
+    hit_index: bpy.props.IntProperty(
+        name="Hit", description="Which hit of the recording (0 = first)", default=0, min=0
+    )
+
+    def execute(self, context):
+        scene = context.scene
+        settings = scene.tabletennis
+        try:
+            rec = load_recording(recording_path(settings))
+        except (OSError, ValueError) as e:
+            self.report({"ERROR"}, str(e))
+            return {"CANCELLED"}
+        hits = [e for e in rec.events if e["kind"] == "hit"]
+        if not 0 <= self.hit_index < len(hits):
+            self.report({"ERROR"}, f"hit {self.hit_index}: the recording has {len(hits)} hits")
+            return {"CANCELLED"}
+        t = float(hits[self.hit_index]["t"])
+        starts = rec.time[bake.point_starts(rec)]
+        k = int(np.searchsorted(starts, t, side="right") - 1)
+        end = float(starts[k + 1] - 1e-6) if k + 1 < len(starts) else float(rec.time[-1])
+        before, after = CLIP_WINDOW_S
+        t0, t1 = max(t - before, float(starts[k])), min(t + after, end)
+        scene[cameras.FOCUS_PROP] = [t0, t1]
+        if settings.between_points == "GLIDE":
+            rec = glide_back.glide_back(rec)
+        framed = cameras.update_framing(scene, rec, settings.frame_start, settings.between_points == "CUT")
+        fps = scene.render.fps / scene.render.fps_base
+
+        def frame(x: float) -> float:
+            return float(bake.frames_of(x, float(rec.time[0]), fps, settings.frame_start))
+
+        scene.frame_start, scene.frame_end = int(np.ceil(frame(t0) - 1e-6)), int(np.floor(frame(t1) + 1e-6))
+        scene.frame_set(int(round(frame(t))))
+        settings.status = f"Hit {self.hit_index} at frame {scene.frame_current}, frames {scene.frame_start}-{scene.frame_end}"
+        if not framed:
+            settings.status += " (no framed camera: add one to frame the hit)"
         self.report({"INFO"}, settings.status)
         return {"FINISHED"}
 
@@ -339,6 +427,8 @@ class TABLETENNIS_OT_export_action_clip(bpy.types.Operator):
 CLASSES = (
     TABLETENNIS_OT_add_camera,
     TABLETENNIS_OT_render,
+    TABLETENNIS_OT_render_rally,
+    TABLETENNIS_OT_frame_hit,
     TABLETENNIS_OT_export_usd,
     TABLETENNIS_OT_export_clip,
     TABLETENNIS_OT_export_action_clip,

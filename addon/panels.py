@@ -19,7 +19,9 @@ class TABLETENNIS_PT_main(_Panel, bpy.types.Panel):
     def draw(self, context):
         settings = context.scene.tabletennis
         layout = self.layout
-        layout.operator("tabletennis.create_arena", icon="MESH_PLANE")
+        row = layout.row(align=True)
+        row.operator("tabletennis.create_arena", icon="MESH_PLANE")
+        row.prop(settings, "use_addon_world", text="", icon="WORLD")
         if 0.0 < settings.progress < 1.0:
             layout.progress(factor=settings.progress, text="Simulating… Esc cancels")
         if settings.status:
@@ -165,6 +167,10 @@ class TABLETENNIS_PT_bake(_Panel, bpy.types.Panel):
         grid = layout.grid_flow(columns=3, align=True)
         for part in ("players", "paddles", "ball", "markers", "score", "arena"):
             grid.prop(settings, f"bake_{part}", toggle=True)
+        layout.prop(settings, "between_points")
+        row = layout.row(align=True)
+        row.prop(settings, "ball_scale")
+        row.prop(settings, "ball_trail", toggle=True)
 
 
 class TABLETENNIS_PT_output(_Panel, bpy.types.Panel):
@@ -178,6 +184,8 @@ class TABLETENNIS_PT_output(_Panel, bpy.types.Panel):
         row = layout.row(align=True)
         row.prop(settings, "camera_rig", text="")
         row.operator("tabletennis.add_camera", text="Add", icon="CAMERA_DATA")
+        if settings.camera_rig == "FRAME_PLAYER":
+            layout.prop(settings, "camera_player")
         layout.prop(settings, "render_engine")
         if settings.render_engine == "CYCLES":
             layout.prop(settings, "render_samples")
@@ -186,6 +194,12 @@ class TABLETENNIS_PT_output(_Panel, bpy.types.Panel):
         row = layout.row(align=True)
         row.operator("tabletennis.render", text="Render Frame", icon="RENDER_STILL").animation = False
         row.operator("tabletennis.render", text="Render Animation", icon="RENDER_ANIMATION").animation = True
+        row = layout.row(align=True)
+        row.prop(settings, "render_rally")
+        row.operator("tabletennis.render_rally", icon="RENDER_ANIMATION").rally = settings.render_rally
+        row = layout.row(align=True)
+        row.prop(settings, "frame_hit")
+        row.operator("tabletennis.frame_hit", icon="VIEW_CAMERA").hit_index = settings.frame_hit
         layout.operator("tabletennis.export_usd", icon="EXPORT")
         layout.operator("tabletennis.export_clip", icon="ARMATURE_DATA")
         layout.operator("tabletennis.export_action_clip", icon="ACTION")

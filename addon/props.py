@@ -391,6 +391,24 @@ class TTS_Settings(bpy.types.PropertyGroup):
         name="Camera",
         description="Camera rig to add",
         items=(
+            (
+                "FRAME_SIDE",
+                "Broadcast side, framed",
+                "From the side line, standing where both players, the ball in play and the table fill the frame; "
+                "framed per point from the recording, a cut (30 degrees round) at each new point",
+            ),
+            (
+                "FRAME_SERVER",
+                "Behind the server, framed",
+                "From behind the point's server (a camera at each end, cut markers switch between them), "
+                "framed per point on both players, the ball in play and the table",
+            ),
+            (
+                "FRAME_PLAYER",
+                "Close on a player, framed",
+                "From in front of and beside one player (Close on), framed per point on that player and the ball "
+                "on its half",
+            ),
             ("BROADCAST", "Broadcast", "High behind player 0, looking down the table"),
             ("SIDE", "Side line", "Level with the net, from the -y side"),
             ("BEHIND", "Behind player 0", "At eye height behind player 0, the player's view of the table"),
@@ -401,7 +419,63 @@ class TTS_Settings(bpy.types.PropertyGroup):
                 "High on the side line, sliding along the table after the ball with damping (keyed from the recording)",
             ),
         ),
-        default="BROADCAST",
+        default="FRAME_SIDE",
+    )
+    between_points: EnumProperty(
+        name="Between points",
+        description="What the bake does where the simulation puts the players back at their ready stance "
+        "for the next point",
+        items=(
+            (
+                "CUT",
+                "Cut",
+                "A strip per point and a cut to the next (framed cameras: a cut marker at each point's first frame)",
+            ),
+            (
+                "GLIDE",
+                "Glide back",
+                "Each player glides back to its ready stance at a walking pace (1.2 m/s) in the dead time before "
+                "the next point, its joints easing into the ready pose; the feet slide (no steps), the ball is "
+                "as simulated",
+            ),
+        ),
+        default="CUT",
+    )
+    camera_player: IntProperty(
+        name="Close on",
+        description="Which player the close framed camera keeps in frame",
+        default=0,
+        min=0,
+        max=1,
+    )
+    ball_scale: FloatProperty(
+        name="Ball size",
+        description="How much larger than life the baked ball is drawn (1: true size); larger reads better in "
+        "small renders but sinks into the table and the paddle at contacts",
+        default=1.0,
+        min=1.0,
+        max=4.0,
+    )
+    ball_trail: BoolProperty(
+        name="Ball trail",
+        description="Six smaller balls following the ball on its path (1/120 s apart), so its flight reads in "
+        "small renders; the trail starts again at each point",
+        default=True,
+    )
+    use_addon_world: BoolProperty(
+        name="Add-on's world",
+        description="Create Arena gives the scene the add-on's lit world even when it has one of its own (yours "
+        "stays in the file, kept by a fake user); off: only a scene without a world gets it",
+        default=False,
+    )
+    render_rally: IntProperty(
+        name="Rally", description="Which rally (point) Render Rally renders, 1 = the first", default=1, min=1
+    )
+    frame_hit: IntProperty(
+        name="Hit",
+        description="Which hit of the recording Frame Hit frames (0 = the first)",
+        default=0,
+        min=0,
     )
     render_engine: EnumProperty(
         name="Engine",

@@ -179,6 +179,25 @@ def ball(scene: bpy.types.Scene, radius_m: float) -> bpy.types.Object:
     return obj
 
 
+def ball_trail(scene: bpy.types.Scene, radius_m: float, n: int) -> list[bpy.types.Object]:
+    """The ball's trail: `n` plain spheres of the ball's size (found or made; any beyond `n` removed), keyed
+    by the bake a little behind the ball."""
+    found = {o[ROLE]: o for o in owned(scene) if o[ROLE].startswith("ball_trail_")}
+    for role, obj in found.items():
+        if int(role.rsplit("_", 1)[1]) > n:
+            remove_object(obj)
+    out = []
+    for j in range(1, n + 1):
+        obj = found.get(f"ball_trail_{j}")
+        if obj is None:
+            mat = material("TT Ball Trail", (1.0, 0.72, 0.4, 1.0), 0.5)
+            name = f"TT Ball Trail {j}"
+            obj = _tag(bpy.data.objects.new(name, _uv_sphere_mesh(name, radius_m, [mat, mat])),
+                       f"ball_trail_{j}", collection(scene, "Match"))  # fmt: skip
+        out.append(obj)
+    return out
+
+
 def _paddle_mesh(name: str, dims: dict) -> bpy.types.Mesh:
     """Blade (red forehand face on +z, black backhand on -z) and a handle along -x: the paddle frame."""
     r, h = dims["blade_radius_m"], dims["blade_half_thickness_m"]

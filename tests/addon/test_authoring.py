@@ -145,8 +145,9 @@ def test_every_float_setting_refuses_nan_and_infinity_by_name(scene, tmp_path: P
     s.recording_path = str(tmp_path / "never.npz")
     bpy.ops.tabletennis.shot_add()
     settings = _float_settings(s)
-    # Rate, serve depth and side, toss height; 7 per player (height, 4 strategy knobs, 2 noises); a target.
-    assert len(settings) == 4 + 2 * 7 + 1
+    # Rate, serve depth and side, toss height, ball size; 7 per player (height, 4 strategy knobs, 2 noises); a
+    # target.
+    assert len(settings) == 5 + 2 * 7 + 1
     clamped = 0
     for group, owner, prop in settings:
         default = getattr(group, prop.identifier)

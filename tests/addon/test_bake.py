@@ -137,13 +137,19 @@ def test_one_action_with_a_slot_per_object_on_a_track_with_a_strip_per_point(
     assert {"TT Ball", "TT Paddle 0", "TT Paddle 1"} <= {o.name for o in animated}
     assert _bake_actions_in_use(scene) == {baked_action(o) for o in animated}
     arm = next(o for o in animated if o.type == "ARMATURE")
-    # One strip per point, end to end from the first frame to the last.
+    # One strip per point from the first frame to the last; each ends 0.01 frames before its point's last
+    # sample and the next begins on the following one (60 fps / 120 Hz = half a frame on), so none spans
+    # the jump between.
     ends = sum(e["kind"] in ("point", "let", "void") for e in rec.events)
     strips = bake_strips(arm)
     assert len(strips) in (ends, ends + 1)  # the last point's strip runs to the recording's end
     assert strips[0].frame_start == pytest.approx(scene.frame_start)
     assert strips[-1].frame_end == pytest.approx(scene.frame_end, abs=1.0)
-    assert all(a.frame_end == pytest.approx(b.frame_start) for a, b in zip(strips, strips[1:], strict=False))
+    gap = 60 / rec.meta["rate_hz"] + 0.01
+    assert all(
+        b.frame_start - a.frame_end == pytest.approx(gap, abs=1e-3)
+        for a, b in zip(strips, strips[1:], strict=False)
+    )
     if SLOTTED:
         (action,) = {baked_action(o) for o in animated}
         slots = {bake_strips(o)[0].action_slot for o in animated}
