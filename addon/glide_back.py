@@ -20,7 +20,7 @@ from . import bake, framing, pose_math, rig
 
 WALK_SPEED_MPS = 1.2  # an unhurried walk back
 MIN_GLIDE_S = 0.5  # a short way back still takes this long
-AFTER_RALLY_S = 0.15  # the glide starts no sooner than this after the rally's end (the stroke's follow-through)
+AFTER_RALLY_S = 0.15  # the glide waits this long after the rally ends (the follow-through)
 
 
 def _nlerp(q0: np.ndarray, q1: np.ndarray, w: np.ndarray) -> np.ndarray:
