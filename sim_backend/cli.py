@@ -52,21 +52,42 @@ def _pair(text: str, option: str, example: str) -> list[str]:
     return items
 
 
+def _person_poses(kinds: list[str], poses: str | None) -> list[str]:
+    """Each player's pose file: `--person-poses` names one per person (comma-separated for two)."""
+    persons = [i for i, kind in enumerate(kinds) if kind == "person"]
+    files = [p.strip() for p in poses.split(",")] if poses else []
+    if persons and not files:
+        raise SettingsError("--players has a person: give their paddle's poses with --person-poses FILE")
+    if files and not persons:
+        raise SettingsError("--person-poses: no player is a person (e.g. --players floating,person)")
+    if len(files) != len(persons):
+        raise SettingsError(f"--person-poses: {len(persons)} persons play, got {len(files)} files")
+    out = [""] * len(kinds)
+    for i, path in zip(persons, files, strict=True):
+        out[i] = path
+    return out
+
+
 def _players(
-    text: str, controller: str = "", strategies: str | None = None, limits: str | None = None
+    text: str,
+    controller: str = "",
+    strategies: str | None = None,
+    limits: str | None = None,
+    person_poses: str | None = None,
 ) -> tuple[PlayerSpec, PlayerSpec]:
     kinds = _pair(text, "--players", "floating,floating")
     chosen = _pair(strategies, "--strategies", "shots,random") if strategies else [DEFAULT_STRATEGY] * 2
     limited = _pair(limits, "--limits", "human,human") if limits else ["none"] * 2
+    poses = _person_poses(kinds, person_poses)
     return tuple(
-        PlayerSpec(kind=kind, controller=controller, strategy=strategy, limits=lim)
-        for kind, strategy, lim in zip(kinds, chosen, limited, strict=True)
+        PlayerSpec(kind=kind, controller=controller, strategy=strategy, limits=lim, poses=pose_file)
+        for kind, strategy, lim, pose_file in zip(kinds, chosen, limited, poses, strict=True)
     )
 
 
 def _settings(args: argparse.Namespace) -> MatchSettings:
     players = _players(args.players, getattr(args, "controller", "") or "", getattr(args, "strategies", None),
-                       getattr(args, "limits", None))  # fmt: skip
+                       getattr(args, "limits", None), getattr(args, "person_poses", None))  # fmt: skip
     for i, p in enumerate(players):
         p.validate(f"--players[{i}]")
     shots = load_shots(args.shots) if args.shots else ()
@@ -176,7 +197,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.add_argument("--games", type=int, default=1, help="best of this many games (match mode)")
     sim.add_argument("--seed", type=int, default=0)
-    sim.add_argument("--players", default="floating,floating", help="two player kinds: floating or humanoid")
+    sim.add_argument(
+        "--players",
+        default="floating,floating",
+        help="two player kinds: floating, humanoid or person (a paddle following --person-poses)",
+    )
+    sim.add_argument(
+        "--person-poses",
+        help="a person's paddle poses: CSV with the header t,x,y,z,qw,qx,qy,qz or JSON with those fields "
+        "(seconds of simulation time, metres, unit quaternion with the forehand face along local +z); "
+        "comma-separated when both players are persons",
+    )
     sim.add_argument("--shots", help="JSON shot list: skill and target per shot")
     sim.add_argument(
         "--strategies",

@@ -13,7 +13,8 @@ from sim_backend.world.dimensions import GRAVITY_MPS2
 from sim_backend.world.physics import BallPhysics
 
 MODES = ("rally", "match")
-PLAYER_KINDS = ("floating", "humanoid")
+# "person": a paddle following a person's poses (sim_backend.players.person), from PlayerSpec.poses.
+PLAYER_KINDS = ("floating", "humanoid", "person")
 # A floating player's limits by name (the profiles: sim_backend.players.limits.LIMIT_PROFILES).
 LIMITS = ("none", "human")
 # The controller name of the whole-body controller (PlayerSpec.controller, `simulate --controller wbc`).
@@ -26,7 +27,8 @@ class SettingsError(ValueError):
 
 @dataclass(frozen=True)
 class PlayerSpec:
-    """One player: `floating` (a paddle with no body) or `humanoid`; handedness and height for humanoids."""
+    """One player: `floating` (a paddle with no body), `humanoid` or `person` (a paddle following the pose
+    file `poses`); handedness and height for humanoids."""
 
     kind: str = "floating"
     handedness: str = "right"
@@ -49,6 +51,8 @@ class PlayerSpec:
     target_spread: float = 1.0
     aggressiveness: float = 0.0
     skill_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)
+    # A person's pose file (CSV or JSON, sim_backend.players.poses): the paddle's pose over time.
+    poses: str = ""
 
     def style(self):
         from sim_backend.strategy.cvae import Style
@@ -60,6 +64,15 @@ class PlayerSpec:
             raise SettingsError(
                 f"{where}.kind: unknown player kind {self.kind!r}; known: {', '.join(PLAYER_KINDS)}"
             )
+        if self.kind == "person":
+            if not isinstance(self.poses, str) or not self.poses:
+                raise SettingsError(f"{where}.poses: a person needs a pose file (CSV or JSON)")
+            from sim_backend.players.poses import PoseError, load_poses
+
+            try:
+                load_poses(self.poses)
+            except PoseError as e:
+                raise PoseError(f"{where}.poses: {e}") from None
         if self.handedness not in ("right", "left"):
             raise SettingsError(f"{where}.handedness must be 'right' or 'left', got {self.handedness!r}")
         if not (math.isfinite(self.height_m) and 1.4 <= self.height_m <= 2.1):

@@ -26,7 +26,7 @@ from sim_backend.world.dimensions import BALL, FLOOR, NET, PADDLE, TABLE
 FORMAT_VERSION = 1
 MIN_RATE_HZ = 120.0
 
-PLAYER_KINDS = ("floating", "humanoid")
+PLAYER_KINDS = ("floating", "humanoid", "person")
 # As humanoid.HANDEDNESS, repeated so that reading recordings never imports MuJoCo.
 HANDEDNESS = ("right", "left")
 EVENT_KINDS = ("serve", "hit", "bounce", "net", "floor", "fault", "let", "point", "void")

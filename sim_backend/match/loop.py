@@ -18,6 +18,7 @@ from sim_backend.ballistics.planner import RacketPlanner, side_sign
 from sim_backend.io.recording import Recording, make_meta
 from sim_backend.match.referee import Referee, diverged, out_of_area
 from sim_backend.match.rules import MatchScore
+from sim_backend.players.person import PersonRuntime
 from sim_backend.players.runtime import PlayerRuntime, make_players
 from sim_backend.settings import MatchSettings
 from sim_backend.skill.catalog import SKILL_STYLES
@@ -129,6 +130,15 @@ def simulate(
     planner = RacketPlanner(physics)
     aero = Aero.from_physics(physics)
     players, bodies = make_players(settings.players, planner, rng)
+    # A person's paddle is given the velocity to its next pose at each write: every frame, or every body step.
+    write_s = (
+        frame_dt if bodies is None else substeps // max(1, round(frame_dt / bodies.dt_s)) * physics.timestep_s
+    )
+    for p in players:
+        if isinstance(p, PersonRuntime):
+            p.attach(world, write_s)
+    # Who chooses shots: everyone but a person (who plays as they play).
+    chooses = [spec.kind != "person" for spec in settings.players]
     # Rally mode plays `points` rallies whatever the score: a best-of that nobody can win in that many points
     # (with n_games the match ended at 11 points and cut a 200-rally run to at most ~21 rallies).
     n_games = settings.n_games if settings.mode == "match" else 2 * settings.points + 1
@@ -173,6 +183,8 @@ def simulate(
         frames.qpos.append(joints)
 
     def plan_for(receiver: int, ball: BallState, bounced: bool) -> None:
+        if not chooses[receiver]:
+            return
         shot = current_shot.get(receiver) or picker.next(receiver, ball)
         current_shot[receiver] = shot
         style = SKILL_STYLES[shot.skill]
@@ -222,7 +234,7 @@ def simulate(
             surface = int(contacts.surface[i])
             hitter = surface - 3 if surface >= 3 else None
             shot = current_shot.pop(hitter, None) if hitter is not None else None
-            if hitter is not None:
+            if hitter is not None and chooses[hitter]:
                 picker.played(hitter)
             outcome = referee.contact(
                 surface,

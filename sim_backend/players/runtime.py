@@ -1,8 +1,8 @@
 """Players as the match runner sees them: something that holds a paddle, and maybe a body.
 
 `floating`: a paddle with no body, driven by the analytic racket planner. `humanoid`: the simulated
-humanoid of sim_backend.world.humanoid; until learned controllers are shipped it holds its ready pose under
-PD control (so it stands, is recorded and baked, but does not return the ball).
+humanoid of sim_backend.world.humanoid, played by its controller. `person`: a paddle following a
+person's poses (sim_backend.players.person).
 """
 
 from __future__ import annotations
@@ -17,6 +17,8 @@ from sim_backend.io.recording import PlayerInfo
 from sim_backend.players.floating import FloatingPaddlePlayer, PaddleCommand
 from sim_backend.players.humanoid import BodyGroup, HumanoidRuntime
 from sim_backend.players.limits import LIMIT_PROFILES
+from sim_backend.players.person import PersonRuntime
+from sim_backend.players.poses import load_poses
 from sim_backend.settings import WBC_CONTROLLER, PlayerSpec
 from sim_backend.world.humanoid import PlayerConfig
 from sim_backend.world.physics import BallPhysics
@@ -137,6 +139,8 @@ def make_players(
         stream = np.random.default_rng(rng.integers(2**63))
         if spec.kind == "floating":
             out.append(FloatingRuntime(i, spec, planner, stream))
+        elif spec.kind == "person":
+            out.append(PersonRuntime(i, spec, planner, load_poses(spec.poses)))
         else:
             if spec.controller == "none":
                 controller = None
