@@ -8,7 +8,7 @@ from pathlib import Path
 
 import bpy
 
-from . import bake, cameras, glide_back, prefs, props, rig, scene_parts, shots, worker
+from . import bake, cameras, glide_back, person, prefs, props, rig, scene_parts, shots, worker
 from .backend import ensure_sim_backend, load_recording
 
 
@@ -199,6 +199,11 @@ class TABLETENNIS_OT_simulate(bpy.types.Operator):
         shots.sync_targets(settings)
         request = props.settings_request(settings)
         out = recording_path(settings)
+        refused = person.write_person_poses(context.scene, settings, request, out)
+        if refused:
+            settings.status = "Cannot simulate: " + "; ".join(refused)
+            self.report({"ERROR"}, settings.status)
+            return {"CANCELLED"}
         # Settings are validated by sim_backend where it runs (MuJoCo is never imported into the GUI).
         ensure_sim_backend()
         if bpy.app.background:

@@ -59,6 +59,9 @@ class TABLETENNIS_PT_players(_Panel, bpy.types.Panel):
             box = self.layout.box()
             box.label(text=f"Player {i} ({'-x' if i == 0 else '+x'} end)")
             box.prop(player, "kind")
+            if player.kind == "person":
+                box.prop(player, "person_object")
+                continue  # a person plays as the object moves: no strategy, no body
             box.label(text="Strategy")
             row = box.row(align=True)
             for key in props.AVAILABLE_STRATEGIES:

@@ -77,6 +77,11 @@ def non_finite(group: bpy.types.bpy_struct, owner: str) -> list[str]:
     return out
 
 
+def _is_users_object(_self, obj: bpy.types.Object) -> bool:
+    # Not one the add-on made: a bake re-keys those (its own paddle would drive itself).
+    return "tts_role" not in obj
+
+
 def _is_empty(_self, obj: bpy.types.Object) -> bool:
     return obj.type == "EMPTY"
 
@@ -94,8 +99,22 @@ class TTS_PlayerSettings(bpy.types.PropertyGroup):
                 "Humanoid",
                 "The simulated humanoid: plays strokes with its controller",
             ),
+            (
+                "person",
+                "Person (object)",
+                "A simulated paddle that follows an object of yours (keyed or constrained): your choreography "
+                "strikes the ball physically and the other player answers it",
+            ),
         ),
         default="floating",
+    )
+    person_object: PointerProperty(
+        name="Paddle object",
+        description="Person (object): the object whose world motion drives the paddle, sampled at the "
+        "simulation rate from the bake's first frame to the scene's end (origin at the blade's centre, local "
+        "+Z the forehand face's normal); an object of yours, e.g. an empty in a character's hand",
+        type=bpy.types.Object,
+        poll=_is_users_object,
     )
     handedness: EnumProperty(
         name="Hand",

@@ -43,6 +43,7 @@ def match_settings(request: dict[str, Any]):
             target_spread=float(p.get("target_spread", PlayerSpec.target_spread)),
             aggressiveness=float(p.get("aggressiveness", PlayerSpec.aggressiveness)),
             skill_weights=tuple(float(w) for w in p.get("skill_weights", PlayerSpec.skill_weights)),
+            poses=str(p.get("poses", "")),
         )
         for p in request["players"]
     )
