@@ -70,6 +70,9 @@ def _canonical_meta(meta: dict) -> dict:
         for player in settings.get("players", []):
             # A player's strategy is a settings field added by the layout change; its default plays as before.
             player.pop("strategy", None)
+            # A person's pose file (issue 17): empty for every other kind, which plays as before.
+            if player.get("poses") == "":
+                del player["poses"]
     return meta
 
 
