@@ -63,7 +63,7 @@ def poses_path(recording: Path, player: int) -> Path:
 def write_person_poses(scene: bpy.types.Scene, settings, request: dict, recording: Path) -> list[str]:
     """Sample each person player's object into its pose file and name it in `request`; what stops it."""
     ensure_sim_backend()
-    from sim_backend.players.poses import PoseError, load_poses, write_poses_csv
+    from sim_backend.io.poses import PoseError, load_poses, write_poses_csv
 
     problems = []
     fps = bake_fps(settings, scene)

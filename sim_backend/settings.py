@@ -7,6 +7,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from sim_backend.io.poses import PoseError, load_poses
 from sim_backend.strategy.base import Shot
 from sim_backend.strategy.registry import DEFAULT_STRATEGY, strategy_problem
 from sim_backend.world.dimensions import GRAVITY_MPS2
@@ -51,7 +52,7 @@ class PlayerSpec:
     target_spread: float = 1.0
     aggressiveness: float = 0.0
     skill_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)
-    # A person's pose file (CSV or JSON, sim_backend.players.poses): the paddle's pose over time.
+    # A person's pose file (CSV or JSON, sim_backend.io.poses): the paddle's pose over time.
     poses: str = ""
 
     def style(self):
@@ -67,12 +68,10 @@ class PlayerSpec:
         if self.kind == "person":
             if not isinstance(self.poses, str) or not self.poses:
                 raise SettingsError(f"{where}.poses: a person needs a pose file (CSV or JSON)")
-            from sim_backend.players.poses import PoseError, load_poses
-
             try:
                 load_poses(self.poses)
             except PoseError as e:
-                raise PoseError(f"{where}.poses: {e}") from None
+                raise SettingsError(f"{where}.poses: {e}") from None
         if self.handedness not in ("right", "left"):
             raise SettingsError(f"{where}.handedness must be 'right' or 'left', got {self.handedness!r}")
         if not (math.isfinite(self.height_m) and 1.4 <= self.height_m <= 2.1):

@@ -14,9 +14,9 @@ from __future__ import annotations
 import numpy as np
 
 from sim_backend.ballistics.planner import RacketPlanner, side_sign
+from sim_backend.io.poses import PoseTrack
 from sim_backend.io.recording import PlayerInfo
 from sim_backend.players.floating import PaddleCommand
-from sim_backend.players.poses import PoseTrack
 from sim_backend.settings import PlayerSpec
 from sim_backend.world import quat
 from sim_backend.world.dimensions import TABLE

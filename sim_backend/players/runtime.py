@@ -13,12 +13,12 @@ import numpy as np
 
 from sim_backend.ballistics.flight import BallState
 from sim_backend.ballistics.planner import RacketPlanner
+from sim_backend.io.poses import load_poses
 from sim_backend.io.recording import PlayerInfo
 from sim_backend.players.floating import FloatingPaddlePlayer, PaddleCommand
 from sim_backend.players.humanoid import BodyGroup, HumanoidRuntime
 from sim_backend.players.limits import LIMIT_PROFILES
 from sim_backend.players.person import PersonRuntime
-from sim_backend.players.poses import load_poses
 from sim_backend.settings import WBC_CONTROLLER, PlayerSpec
 from sim_backend.world.humanoid import PlayerConfig
 from sim_backend.world.physics import BallPhysics

@@ -18,11 +18,11 @@ import pytest
 from sim_backend.ballistics.flight import BallState, predict
 from sim_backend.ballistics.planner import RacketPlanner, ShotPlan
 from sim_backend.cli import main
+from sim_backend.io.poses import PoseError, PoseTrack, load_poses, write_poses_csv
 from sim_backend.io.recording import load_recording
 from sim_backend.match.loop import TOSS_HOLD_S, simulate
 from sim_backend.players.floating import FloatingPaddlePlayer, frame_quat
 from sim_backend.players.person import PersonRuntime
-from sim_backend.players.poses import PoseError, PoseTrack, load_poses, write_poses_csv
 from sim_backend.settings import DEFAULT_TOSS_HEIGHT_M, MatchSettings, PlayerSpec, SettingsError
 from sim_backend.world.ball_world import BallWorld
 from tests.sim_backend.test_match import check_point, first_server_of_game, server_at, split_rallies
@@ -118,7 +118,7 @@ def test_a_person_needs_a_valid_pose_file_in_settings_and_on_the_command_line(tm
         MatchSettings(players=(PlayerSpec(), PlayerSpec(kind="person")))
     bad = tmp_path / "bad.csv"
     bad.write_text(HEADER + "\n" + ROW + "\n0.0,1.6,0,1,1,0,0,0\n")
-    with pytest.raises(PoseError, match=r"^players\[0\]\.poses: pose file .*, line 3: time 0 s"):
+    with pytest.raises(SettingsError, match=r"^players\[0\]\.poses: pose file .*, line 3: time 0 s"):
         MatchSettings(players=(PlayerSpec(kind="person", poses=str(bad)), PlayerSpec()))
     out = tmp_path / "rec.npz"
     for args, message in (

@@ -17,7 +17,6 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-from sim_backend.settings import SettingsError
 from sim_backend.world.dimensions import FLOOR
 
 Vec = tuple[float, float, float]
@@ -29,7 +28,7 @@ UNIT_TOLERANCE = 1e-3
 CEILING_M = 3.0
 
 
-class PoseError(SettingsError):
+class PoseError(ValueError):
     """A pose file that can't be played; the message names the file and the line or entry."""
 
 
