@@ -110,7 +110,7 @@ def evaluate(
     coop_points = points if coop_points is None else coop_points
     label = "floating, human limits" if players == "floating" else "humanoids on the whole-body controller"
     report: dict = {"points_per_row": points, "rallies_per_row": coop_points, "players": label,
-                    "table3": [], "table4": []}  # fmt: skip
+                    "figures": fig_dir.name, "table3": [], "table4": []}  # fmt: skip
     t0 = time.time()
     for goal, rows in (("competitive", competitive), ("cooperative", cooperative)):
         for name, strategy in rows.items():
@@ -159,7 +159,12 @@ def markdown(report: dict) -> str:
         "# Strategy level: results",
         "",
         f"Written by `python -m training evaluate-strategy`. Players: {report['players']} "
-        "(sim_backend/players/limits.py); at least "
+        + (
+            "(sim_backend/players/limits.py); "
+            if report["players"].startswith("floating")
+            else "(sim_backend/wbc); "
+        )
+        + "at least "
         f"{n} points (competitive) or {report['rallies_per_row']} rallies (cooperative) per row, in the product's "
         "match loop (`simulate`, the referee and rules, cooperative rallies capped at 60 s). Win rate: "
         "points won of points decided (± one standard error). Rally rounds: legal returns per rally after the "
@@ -189,7 +194,7 @@ def markdown(report: dict) -> str:
     for r in report["table3"]:
         lines.append(f"| {r['goal']} | {r['strategy']} | {r['opponent']} | "
                      + " | ".join(f"{r['skill_share'][s]:.2f}" for s in SKILLS) + " |")  # fmt: skip
-    lines += ["", "Figures in `strategy/`: `skills_*.png` (Fig. 6), `landing_*.png` (Fig. 7, seen from behind the hitter), "
+    lines += ["", f"Figures in `{report.get('figures', 'strategy')}/`: `skills_*.png` (Fig. 6), `landing_*.png` (Fig. 7, seen from behind the hitter), "
               "`win_rate_per_iteration.png`, `rounds_per_iteration.png`.", ""]  # fmt: skip
     if "iterations" in report:
         lines += ["## Per iteration (training runs)", ""]
