@@ -121,6 +121,15 @@ def _point_frames(scene: bpy.types.Scene, rec, frame_start: int) -> list[tuple[i
     return list(zip(firsts, lasts, strict=True))
 
 
+def _recording_or_report(op, settings):
+    """The scene's recording, or None after the operator has reported why it cannot be read."""
+    try:
+        return load_recording(recording_path(settings))
+    except (OSError, ValueError) as e:
+        op.report({"ERROR"}, str(e))
+        return None
+
+
 class TABLETENNIS_OT_render_rally(bpy.types.Operator):
     """Render one rally (point) of the recording: the frame range set to its frames, then Render Animation"""
 
@@ -133,10 +142,8 @@ class TABLETENNIS_OT_render_rally(bpy.types.Operator):
     def execute(self, context):
         scene = context.scene
         settings = scene.tabletennis
-        try:
-            rec = load_recording(recording_path(settings))
-        except (OSError, ValueError) as e:
-            self.report({"ERROR"}, str(e))
+        rec = _recording_or_report(self, settings)
+        if rec is None:
             return {"CANCELLED"}
         points = _point_frames(scene, rec, settings.frame_start)
         if self.rally > len(points):
@@ -160,10 +167,8 @@ class TABLETENNIS_OT_frame_hit(bpy.types.Operator):
     def execute(self, context):
         scene = context.scene
         settings = scene.tabletennis
-        try:
-            rec = load_recording(recording_path(settings))
-        except (OSError, ValueError) as e:
-            self.report({"ERROR"}, str(e))
+        rec = _recording_or_report(self, settings)
+        if rec is None:
             return {"CANCELLED"}
         hits = [e for e in rec.events if e["kind"] == "hit"]
         if not 0 <= self.hit_index < len(hits):
