@@ -61,14 +61,17 @@ STRATEGIES: dict[str, StrategyInfo] = {
         StrategyInfo(
             "competitive",
             "Learned competitive",
-            "A learned policy (CVAE, iterative behaviour cloning) that plays to win the point",
+            "A learned policy (CVAE, iterative behaviour cloning) that plays to win the point; learned with "
+            "floating players, it also wins 0.66 of its points against random play with two humanoids",
             _learned("competitive"),
             _bundle("competitive"),
         ),
         StrategyInfo(
             "cooperative",
             "Learned cooperative",
-            "A learned policy (CVAE, iterative behaviour cloning) that keeps the rally going",
+            "A learned policy (CVAE, iterative behaviour cloning) that keeps the rally going; learned with "
+            "floating players: with humanoids, Random (or a shot list's random targets) keeps rallies longer (11 returns "
+            "against 5)",
             _learned("cooperative"),
             _bundle("cooperative"),
         ),
