@@ -97,7 +97,9 @@ class BodyController:
         mujoco.mju_quat2Mat(self._root_rot, s.qpos[3:7])
         root_rot = self._root_rot.reshape(3, 3)
         tasks = [
-            T.paddle_task(qp, data, cmd.paddle or T.paddle_goal_of(s), cmd.paddle_weight, w.paddle_gains),
+            T.paddle_task(
+                qp, data, cmd.paddle or T.paddle_goal_of(s), cmd.paddle_weight, w.paddle_gains, w.paddle_spin
+            ),
             T.com_task(qp, data, *com, w.com, w.com_gains, w.com_height_scale, w.com_band_m),
             T.angular_momentum_task(qp, data, w.angular_momentum, w.momentum_damping_per_s),
             T.pelvis_task(qp, data, root_rot, root_rot @ s.qvel[3:6], w.pelvis, w.pelvis_gains),

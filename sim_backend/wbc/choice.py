@@ -38,13 +38,18 @@ class StanceChoice:
 
 class StanceChooser:
     def __init__(self, control: BallControl, feet0: dict[int, np.ndarray], timing: StepTiming,
-                 steps_before_contact_s: float, costs: ChoiceCosts = ChoiceCosts()) -> None:  # fmt: skip
-        """`feet0[id(stroke)]`: (2, 3) the stroke clip's soles at its first frame, clip frame."""
+                 steps_before_contact_s: float, costs: ChoiceCosts = ChoiceCosts(),
+                 forward_limit: dict[int, float] | None = None) -> None:  # fmt: skip
+        """`feet0[id(stroke)]`: (2, 3) the stroke clip's soles at its first frame, clip frame.
+        `forward_limit[id(stroke)]`: how far toward the net (m, along the facing) the stroke's clip may be
+        placed (the player holds it back there, and the arm reaches the rest); the chooser counts what is
+        held back as stance the feet cannot reach."""
         self.control = control
         self.feet0 = feet0
         self.timing = timing
         self.before = steps_before_contact_s
         self.costs = costs
+        self.forward_limit = forward_limit or {}
 
     def _ranked(self, states: Sequence[BallState], now_s: float, facing_yaw: float, feet_now: np.ndarray,
                 t_free_s: float, skill: str | None, lateral_sign: float, body_xy) -> list[StanceChoice]:  # fmt: skip
@@ -54,7 +59,8 @@ class StanceChooser:
         body = np.array([body_xy[0], body_xy[1], 0.0])
         feet_now = np.asarray(feet_now, float)
         # Every (ball instant, variation) pair the clip can still start for, then their stances at once.
-        pairs, goals, t_done, lateness, heights = [], [], [], [], []
+        pairs, goals, t_done, lateness, heights, held = [], [], [], [], [], []
+        ahead = rot[:, 0]
         for s in states[:: k.state_stride]:
             b = np.asarray(s.pos, float)
             sk = skill or choose_skill(rot.T @ (b - body), lateral_sign)
@@ -64,6 +70,10 @@ class StanceChooser:
                     continue
                 c = rot @ stroke.contact_pos
                 shift = np.array([b[0] - c[0], b[1] - c[1], 0.0])
+                limit = self.forward_limit.get(id(stroke))
+                over = 0.0 if limit is None else max(float(shift @ ahead) - limit, 0.0)
+                held.append(over)
+                shift = shift - over * ahead
                 pairs.append((sk, stroke, s, shift))
                 goals.append(self.feet0[id(stroke)] @ rot.T + shift)
                 t_done.append(s.t_s - self.before)
@@ -74,7 +84,7 @@ class StanceChooser:
         goals = np.array(goals)
         end = reach_ends(feet_now, goals, t_free_s, np.array(t_done), facing_yaw, self.timing)
         miss = end - goals[:, :, 0:2]
-        residual = np.sqrt(np.sum(miss * miss, axis=2)).max(axis=1)
+        residual = np.sqrt(np.sum(miss * miss, axis=2)).max(axis=1) + np.array(held)
         walk = end - feet_now[:, 0:2]
         travel = np.sqrt(np.sum(walk * walk, axis=2)).sum(axis=1)
         cost = (

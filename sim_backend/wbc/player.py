@@ -37,6 +37,7 @@ from sim_backend.wbc.body import BodyController, Command, StepLog, SwingGoal
 from sim_backend.wbc.choice import StanceChooser
 from sim_backend.wbc.footsteps import FootStep
 from sim_backend.wbc.player_config import WbcPlayerConfig
+from sim_backend.wbc.rollout import predict_paddle, reaim
 from sim_backend.wbc.segment import Blend, Segment
 from sim_backend.wbc.stance import authored_shift, com_drop, paced_library, reach_steps, whole_body_library
 from sim_backend.wbc.track import ClipKinematics, ClipTrack, TrackSample, rotation_vector
@@ -77,7 +78,14 @@ class WholeBodyPlayer:
         self.root_from_feet = ready0.qpos[0:3] - ready0.feet_pos.mean(axis=0)
         self.forward_limit = dict(config.max_forward_shift_m)
         feet0 = {id(st): self.track(st).feet_pos[0] for ss in self.library.strokes.values() for st in ss}
-        self.chooser = StanceChooser(self.control, feet0, config.timing, config.steps_before_contact_s)
+        held = {}
+        if config.choose_for_forward_limit:
+            for sk, limit in self.forward_limit.items():
+                for st in self.library.strokes.get(sk, []):
+                    held[id(st)] = limit - float(authored_shift(st)[0])
+        self.chooser = StanceChooser(
+            self.control, feet0, config.timing, config.steps_before_contact_s, forward_limit=held
+        )
         self.segment: Segment | None = None
         self.steps: list[FootStep] = []
         self.balance: BalancePlan | None = None
@@ -89,6 +97,8 @@ class WholeBodyPlayer:
         self.serve_plan = None
         self._data: mujoco.MjData | None = None
         self._t = 0.0  # the time of the last reset or step
+        self._scratch: mujoco.MjData | None = None  # the rollouts' copy of the body world (`_predict_paddle`)
+        self._rolling = False
         self.contacts: list[dict] = []  # per stroke, at its planned contact step (see `_contact_quality`)
 
     # -- pieces ------------------------------------------------------------------------------------------
@@ -262,6 +272,8 @@ class WholeBodyPlayer:
             if over == 0.0 and math.degrees(turn) <= self.cfg.max_face_turn_deg:
                 break
         seg = best[1]
+        seg.target_xy = None if target_xy is None else (float(target_xy[0]), float(target_xy[1]))
+        seg.reaim = normal is None and seg.swing_scale == 1.0
         if block:  # the last try (see `plan`): no swing of any stroke tried lands the ball
             aim = far_half_centre(self.side) if target_xy is None else target_xy
             self.events.append(f"t={choice.t_contact_s:.3f}: no swing's face within {self.cfg.face_turn_limit_deg:.0f} deg of the clip's "
@@ -292,6 +304,7 @@ class WholeBodyPlayer:
         seg.paddle_shift = want - c.paddle_pos
         seg.face_turn = turn_between(n_clip, face * n)
         seg.aim_miss_m = miss
+        seg.aim_normal = np.asarray(n, float)
 
     def act(self, t_s: float, data: mujoco.MjData, paddle=None) -> StepLog:
         """One body step: this instant's command to the QP; torques written to the motors. `data`'s position
@@ -311,6 +324,10 @@ class WholeBodyPlayer:
         if seg.choice is not None and t_s > seg.end_s + self.cfg.recover_after_s:
             self._recover(t_s, data)
             seg = self.segment
+        if (seg.reaim and self.cfg.reaim_before_s > 0 and not self._rolling
+                and t_s >= seg.t_contact_s - self.cfg.reaim_before_s):  # fmt: skip
+            seg.reaim = False
+            self._reaim(t_s, data, seg)
         s = self._sample(seg, t_s, data)
         if self.blend is not None:
             if self.blend.done(t_s):
@@ -355,6 +372,12 @@ class WholeBodyPlayer:
             self.events.append(f"t={t_s:.3f}: {self.last.status}; safe hold")
         return self.last
 
+    def _predict_paddle(self, t_s: float, data: mujoco.MjData, seg: Segment) -> np.ndarray | None:
+        return predict_paddle(self, t_s, data, seg)
+
+    def _reaim(self, t_s: float, data: mujoco.MjData, seg: Segment) -> None:
+        reaim(self, t_s, data, seg)
+
     def _contact_quality(self, t_s: float, data: mujoco.MjData, seg: Segment, goal: T.PaddleGoal) -> dict:
         """The paddle against its goal at the planned contact step (what decides where the ball goes)."""
         mujoco.mj_forward(self.model, data)
@@ -373,6 +396,9 @@ class WholeBodyPlayer:
             "steps": seg.n_steps,
             "paddle_shift_m": float(np.linalg.norm(seg.paddle_shift)),
             "aim_miss_m": float(seg.aim_miss_m),  # inf: no aimed face landed (the clip's face or a block)
+            # The rollout's paddle velocity at this step (`_reaim`; None: none was made).
+            "predicted_vel": None if seg.predicted_vel is None else [float(x) for x in seg.predicted_vel],
+            "vel": [float(x) for x in vel[3:]],
         }
 
     def _face_starts(self, at: BallState, target_xy) -> list[tuple[np.ndarray, np.ndarray]]:

@@ -39,6 +39,11 @@ class WbcPlayerConfig:
     # How close to the table (toward the net, m) a stroke clip may be placed beyond where it was
     # authored: the push clips' thighs are inside the table's edge there.
     max_forward_shift_m: tuple[tuple[str, float], ...] = (("forehand_push", -0.1), ("backhand_push", -0.1))
+    # The stroke chooser counts what the forward limit holds back as stance the feet leave to the arm, so that
+    # it picks a ball instant (a later one, nearer the body) that needs no holding back. Measured (session 19):
+    # held-back pushes 38 % -> 16 %, but no gain the rallies or the drill resolve (drill 1025 of 1200 against
+    # 1024, with the clips allowed 0.1 m nearer); off.
+    choose_for_forward_limit: bool = False
     com_drop_per_m: float = 0.5  # lower the CoM this much per metre of extra front-back stagger
     # The contact window (the paddle task at its contact weight, the goal carried onto the planned contact)
     # opens 0.5 s before the contact, not the tasks' 0.3: the strokes that met the ball more than 5 cm off
@@ -46,7 +51,11 @@ class WbcPlayerConfig:
     # lost"). Drill, 300 balls of seeds 0 and 1 and 150 hard balls (seed 0): 0.3 s 252 + 245 returned, 1 + 0
     # falls, hard 77 / 2 falls; 0.5 s 257 + 246, 1 + 3 falls, hard 90 / 1; 0.4 s 248 / 2 and 0.6 s 253 / 2
     # (seed 0). Humanoid rallies (hits after the serve, seeds 11 and 12): 6.9 and 4.1 -> 7.4 and 8.1.
-    weights: T.TaskWeights = T.TaskWeights(contact_before_s=0.5)
+    # The blade's spin about its own face normal (which the ball does not feel) at 0.1 of the paddle task's other
+    # rows: held in full it put the right wrist on its range at the end of a reach and took the arm's speed
+    # (counterfactual rollouts: the range-bound forehand pushes 0.57 -> 1.00 of their speed with the wrist
+    # free). Drill 4 x 300 balls 1024 -> 1066 returned (docs/wbc.md, "The paddle at the contact step").
+    weights: T.TaskWeights = T.TaskWeights(contact_before_s=0.5, paddle_spin=0.1)
     feasible: bool = True  # play the feasible library's strokes (presets/motions_feasible) where it has them
     # Each stroke is played at the fastest of these paces whose aimed face lands on target within
     # `max_face_turn_deg` of the clip's own face at the contact (else at the one with the least miss plus
@@ -68,6 +77,13 @@ class WbcPlayerConfig:
     # falls; 65 -> 253 + 77, 0 + 1; 80 -> 243 + 83, 7 + 2 (the hard balls' fast topspin wants the turn, the
     # training balls fall over it).
     face_turn_limit_deg: float = 65.0
+    # This long before a contact the body is rolled out to the contact step on a copy of the body world; where
+    # the face aimed would not land the ball with the paddle velocity it will have then, the face is aimed again
+    # for that velocity (within `reaim_turn_deg` of the aimed one). 0: never. With the free spin, drill 4 x 300
+    # balls 1066 -> 1081; rallies (seeds 51-54, 40) 16.4 before either -> 20.2 spin -> 22.5 both.
+    reaim_before_s: float = 0.1
+    reaim_margin_m: float = 0.05
+    reaim_turn_deg: float = 45.0
     # A new stroke planned while the last one still plays crossfades from it (its motion carries on as it
     # fades) instead of from its pose held still, which stopped a follow-through's swing in one step.
     crossfade: bool = True

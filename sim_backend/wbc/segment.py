@@ -34,6 +34,10 @@ class Segment:
     slow_from_s: float = math.inf
     slow: float = 1.0
     logged: bool = False
+    target_xy: tuple[float, float] | None = None  # what the face was aimed at
+    aim_normal: np.ndarray | None = None  # the aimed face's normal (toward the ball)
+    reaim: bool = False  # aim the face again from a rollout of the body shortly before the contact
+    predicted_vel: np.ndarray | None = None  # the rollout's paddle velocity at the contact step
 
     def sample(self, t_s: float) -> TrackSample:
         """The clip at `t_s`; after `slow_from_s` its time runs at `slow` (the follow-through, slowed:

@@ -42,6 +42,9 @@ class TaskWeights:
     pelvis: float = 0.1
     posture: float = 0.1
     paddle_gains: Gains = Gains(900.0, 60.0)
+    # The paddle's rotation about its own face normal (the blade turning in its plane, which the ball does not
+    # feel) at this scale of its other rows (weight x scale^2). 1: held like the rest.
+    paddle_spin: float = 1.0
     foot_gains: Gains = Gains(900.0, 60.0)
     com_gains: Gains = Gains(100.0, 20.0)
     pelvis_gains: Gains = Gains(100.0, 20.0)
@@ -82,12 +85,22 @@ def pose_task(
 
 
 def paddle_task(qp: InverseDynamicsQP, data: mujoco.MjData, goal: PaddleGoal, weight: float,
-                gains: Gains) -> Task:  # fmt: skip
+                gains: Gains, spin_scale: float = 1.0) -> Task:  # fmt: skip
+    """The paddle's 6-D task; its angular rows' component along the goal's face normal (the blade's spin in
+    its own plane) scaled by `spin_scale`."""
     site = qp.p.paddle_site_id
     j, jdq = qp.jacobians(data, data.site_xpos[site], int(qp.model.site_bodyid[site]), dot=True)
     have = (data.site_xpos[site].copy(), data.site_xmat[site].reshape(3, 3).copy())
     want = (goal.pos, goal.rot, goal.vel, goal.angvel, goal.acc, goal.angacc)
-    return pose_task(qp, data, j, jdq, have, want, gains, weight, "paddle")
+    task = pose_task(qp, data, j, jdq, have, want, gains, weight, "paddle")
+    if spin_scale != 1.0:
+        n = goal.rot[:, 2]
+        m = np.eye(3) - (1.0 - spin_scale) * np.outer(n, n)
+        task.a = task.a.copy()
+        task.a[3:6] = m @ task.a[3:6]
+        task.b = task.b.copy()
+        task.b[3:6] = m @ task.b[3:6]
+    return task
 
 
 def foot_task(qp: InverseDynamicsQP, data: mujoco.MjData, foot: int, pos, rot, vel, acc, weight: float,

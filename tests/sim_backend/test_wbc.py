@@ -218,3 +218,32 @@ def test_the_capture_point_bounds_the_coms_push_in_double_support_unless_the_com
     assert np.max(normals @ capture_point(got[True]) - offsets) < 1e-6  # got: inside
     assert got[True][0] < 1.5
     assert np.allclose(got[False], [3.0, 0.0], atol=0.05)  # no capture point: the CoM task's own
+
+
+def test_the_paddle_task_can_leave_the_blades_spin_in_its_own_plane_free() -> None:
+    """A paddle goal that differs from the paddle only by a turn about the face normal (which the ball does not
+    feel): with the spin row at full weight the task asks kp x that turn of angular acceleration about the
+    normal; at spin scale 0 it asks nothing, and a turn about an axis in the face plane is asked in full."""
+    from sim_backend.wbc import tasks as T
+    from sim_backend.wbc.aim import axis_turn
+
+    m, p, d, ctl, _ = _standing()
+    d.qvel[:] = 0.0  # at rest: no velocity or Jdot qd terms
+    mujoco.mj_forward(m, d)
+    ctl.qp.begin(d)
+    site = p.paddle_site_id
+    pos, rot = d.site_xpos[site].copy(), d.site_xmat[site].reshape(3, 3).copy()
+    n, inplane = rot[:, 2], rot[:, 0]
+    gains = T.Gains(900.0, 60.0)
+    zero = np.zeros(3)
+    for axis, free in ((n, True), (inplane, False)):
+        goal = T.PaddleGoal(pos, axis_turn(axis, 0.3) @ rot, zero, zero, zero, zero)
+        full = T.paddle_task(ctl.qp, d, goal, 100.0, gains)
+        spin_free = T.paddle_task(ctl.qp, d, goal, 100.0, gains, spin_scale=0.0)
+        assert np.allclose(full.b[3:6], 900.0 * 0.3 * axis, atol=1e-6)
+        assert np.allclose(spin_free.b[3:6], 0.0 if free else 900.0 * 0.3 * axis, atol=1e-6)
+        assert np.allclose(spin_free.b[0:3], full.b[0:3]) and np.allclose(spin_free.a[0:3], full.a[0:3])
+        # The Jacobian's angular rows lose their component along the goal's face normal and keep the rest.
+        g_n = goal.rot[:, 2]
+        assert np.allclose(g_n @ spin_free.a[3:6], 0.0, atol=1e-12)
+        assert np.allclose(goal.rot[:, 0] @ spin_free.a[3:6], goal.rot[:, 0] @ full.a[3:6])

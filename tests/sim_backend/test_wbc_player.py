@@ -403,3 +403,73 @@ def test_the_capture_point_gives_way_to_the_balance_plan_while_the_feet_step(lib
     after = [cap for t, cap, has_plan in asked if not has_plan]
     assert planned and not any(planned)  # the plan carries the CoM: no capture point
     assert after and all(after)  # standing again: the capture point holds
+
+
+def test_the_chooser_counts_a_clip_held_back_from_the_net_as_stance_left_to_the_arm() -> None:
+    """A push clip may be placed at most so far toward the net (its thighs would be in the table): where a
+    ball instant needs it further, the player holds the clip back and the arm reaches the rest. Counted by
+    the chooser, a later instant that needs no holding back wins over an earlier one the feet stand for."""
+    from types import SimpleNamespace
+
+    from sim_backend.ballistics.flight import BallState
+    from sim_backend.wbc.choice import ChoiceCosts, StanceChooser
+
+    stroke = SimpleNamespace(contact_pos=np.array([0.3, -0.2, 0.95]), contact_s=0.5)
+    control = SimpleNamespace(
+        library=SimpleNamespace(strokes={"forehand_push": [stroke]}), config=SimpleNamespace(max_late_s=0.15)
+    )
+    feet0 = {id(stroke): np.array([[0.0, -0.15, 0.03], [0.0, 0.15, 0.03]])}
+    # Ball instants: A at 2.0 s, 1.0 m from the table's centre line (the clip there: shift x = -1.0 - 0.3);
+    # B at 2.2 s, 0.1 m further back (shift -1.4), both with time for both feet to step (0.45 s a step).
+    # The feet stand where A's clip puts them.
+    a = BallState(2.0, (-1.0, -0.2, 0.95), (-2.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    b = BallState(2.2, (-1.1, -0.2, 0.95), (-2.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    feet = np.array([[-1.3, -0.15, 0.03], [-1.3, 0.15, 0.03]])
+    args = ([a, b], 0.0, 0.0, feet, 0.0, "forehand_push", 1.0, (-1.3, 0.0))
+    costs = ChoiceCosts(state_stride=1)
+    free = StanceChooser(control, feet0, TIMING, 0.3, costs)._ranked(*args)
+    assert free[0].choice.t_contact_s == 2.0 and free[0].residual_m == pytest.approx(0.0)
+    # Held at shift x <= -1.4: A's clip goes 0.1 m back (its stance with it) and leaves 0.1 m to the arm.
+    held = StanceChooser(control, feet0, TIMING, 0.3, costs, forward_limit={id(stroke): -1.4})
+    ranked = held._ranked(*args)
+    assert ranked[0].choice.t_contact_s == 2.2
+    assert ranked[0].choice.shift[0] == pytest.approx(-1.4)
+    # Both instants now stand at x = -1.4: the same steps back, and A's 0.1 m held back on top (4 / m).
+    both = {c.choice.t_contact_s: c for c in held._ranked([a], *args[1:]) + held._ranked([b], *args[1:])}
+    assert both[2.0].residual_m - both[2.2].residual_m == pytest.approx(0.1)
+    assert both[2.0].cost - both[2.2].cost == pytest.approx(costs.residual * 0.1)
+
+
+def test_a_rollout_predicts_the_paddle_at_the_contact_step_and_leaves_the_player_as_it_was(
+    library, monkeypatch
+) -> None:
+    """`_predict_paddle` runs this body on a copy of its world to the planned contact step: the paddle velocity
+    it predicts is the one the real run then has at that step, and a drill with the rollouts plays exactly as
+    one without (the player's state, the QP's warm start and the world are all left as they were)."""
+    from training.drill import run_drill
+
+    def drill(predict: bool) -> list[dict]:
+        made = []
+
+        config = WbcPlayerConfig(reaim_before_s=0.12 if predict else 0.0)
+
+        def make(group, physics):
+            made.append(
+                WholeBodyPlayer(group.model, group.world.players[0], library, physics, 0, 0.0, config)
+            )
+            return made[-1]
+
+        if predict:
+
+            def reaim(self, t_s, data, seg):  # the prediction alone, nothing changed
+                seg.predicted_vel = self._predict_paddle(t_s, data, seg)
+
+            monkeypatch.setattr(WholeBodyPlayer, "_reaim", reaim)
+        run_drill(PlayerConfig(), make, 2, seed=3, motors=True)
+        return made[0].contacts
+
+    plain, predicted = drill(False), drill(True)
+    assert len(plain) == len(predicted) >= 2
+    for a, b in zip(plain, predicted, strict=True):
+        assert a["vel"] == b["vel"] and a["pos_error_m"] == b["pos_error_m"]  # the same play, bit for bit
+        assert b["predicted_vel"] is not None and np.allclose(b["predicted_vel"], b["vel"], atol=1e-9)
