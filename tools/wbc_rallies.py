@@ -16,6 +16,7 @@ import sys
 import time
 from pathlib import Path
 
+import mujoco
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -23,9 +24,14 @@ sys.path.insert(0, str(ROOT))
 
 from sim_backend.io.atomic import atomic_write  # noqa: E402
 from sim_backend.match.loop import simulate  # noqa: E402
+from sim_backend.players.humanoid import BodyGroup  # noqa: E402
 from sim_backend.settings import WBC_CONTROLLER, MatchSettings, PlayerSpec  # noqa: E402
 from sim_backend.wbc.player import WholeBodyPlayer  # noqa: E402
+from sim_backend.world.humanoid import joint_gains  # noqa: E402
 
+MIN_STANCE_STEPS = 24  # a sole on the floor this many body steps (0.1 s at 240 Hz) is a stance
+SOLID = ("table_solid", "net_solid", "net_post_l", "net_post_r")  # the body world's table, net and posts
+PADDLE_GEOMS = ("blade", "rubber", "handle")  # the paddle may touch the table (a stroke at the table's edge)
 LOST_M = 0.15  # a receiver's paddle this far from its goal at the planned contact step: the arm was lost
 OFF_M = 0.05  # a stroke whose paddle is this far off at the contact step met the ball badly
 
@@ -48,6 +54,121 @@ class _Players:
 
     def __exit__(self, *exc) -> None:
         WholeBodyPlayer.__init__ = self._init
+
+
+def stance_slides(planted: np.ndarray, xy: np.ndarray, min_steps: int = MIN_STANCE_STEPS) -> list[float]:
+    """Per stance of one sole (`planted` (n,) bool per body step, `xy` (n, 2) its centre on the floor): the
+    furthest the sole moved from where it came down while it stayed down, for stances of at least `min_steps`."""
+    out, start = [], None
+    for i, down in enumerate([*planted.tolist(), False]):
+        if down and start is None:
+            start = i
+        elif not down and start is not None:
+            if i - start >= min_steps:
+                out.append(float(np.max(np.linalg.norm(xy[start:i] - xy[start], axis=1))))
+            start = None
+    return out
+
+
+class _BodyWatch:
+    """Every body step of the run (BodyGroup.step wrapped): body parts (not the paddle) touching the table,
+    net or posts and how deep, each sole's position while it is planted (on the floor, and planted in its
+    whole-body player's plan: not a foot scuffing the floor in a swing), and the motors' torques against
+    their limits. `players`: the whole-body players of the run (`_Players`)."""
+
+    def __init__(self, players: list[WholeBodyPlayer]) -> None:
+        self.players = players
+
+    def __enter__(self) -> _BodyWatch:
+        self.steps = self.solid_steps = 0
+        self.depth_m = 0.0
+        self.parts: dict[str, int] = {}
+        self.soles: dict[int, tuple[list, list]] = {}
+        self.torque: list[float] = []
+        self.cost_s = 0.0  # the watching's own time (taken out of the run's wall clock)
+        self._step, watch = BodyGroup.step, self
+
+        def watched(group):
+            watch._step(group)
+            t0 = time.perf_counter()
+            watch.observe(group)
+            watch.cost_s += time.perf_counter() - t0
+
+        self._reset = BodyGroup.reset
+
+        def reset(group, *args, **kwargs):
+            # A new point puts the bodies back at their ready stance: every stance ends here.
+            for down, xy in self.soles.values():
+                down.append(False)
+                xy.append(xy[-1] if xy else np.zeros(2))
+            return watch._reset(group, *args, **kwargs)
+
+        BodyGroup.step, BodyGroup.reset = watched, reset
+        return self
+
+    def __exit__(self, *exc) -> None:
+        BodyGroup.step, BodyGroup.reset = self._step, self._reset
+
+    def observe(self, group) -> None:
+        m, d = group.model, group.data
+        if getattr(group, "_watch", None) is None:
+            name = lambda i: mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, i) or ""  # noqa: E731
+            group._watch = (
+                {i for i in range(m.ngeom) if name(i) in SOLID},
+                {i for i in range(m.ngeom) if any(k in name(i) for k in PADDLE_GEOMS)},
+                mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor"),
+                [(p.foot_geom_ids, p.actuator_ids, np.array([g.force_limit_nm for g in joint_gains(p.config)]))
+                 for p in group.world.players],
+            )  # fmt: skip
+            group._watch_key = len(self.soles)
+        solid, paddle, floor, players = group._watch
+        self.steps += 1
+        touching, on_floor = False, set()
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g1, g2 = int(c.geom1), int(c.geom2)
+            if g1 == floor or g2 == floor:
+                on_floor.add(g2 if g1 == floor else g1)
+            if (g1 in solid) != (g2 in solid):
+                other = g2 if g1 in solid else g1
+                if other in paddle:
+                    continue
+                touching = True
+                self.depth_m = max(self.depth_m, -float(c.dist))
+                part = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, other) or str(other)
+                self.parts[part] = self.parts.get(part, 0) + 1
+        self.solid_steps += touching
+        for k, (feet, acts, limits) in enumerate(players):
+            index = group.world.players[k]
+            wbc = next((pl for pl in self.players if pl.model is m and pl.p is index), None)
+            swinging = (
+                set() if wbc is None else {st.foot for st in wbc.steps if st.t_lift_s <= wbc._t < st.t_land_s}
+            )
+            for j, g in enumerate(feet):
+                down, xy = self.soles.setdefault((group._watch_key + k) * 2 + j, ([], []))
+                down.append(int(g) in on_floor and j not in swinging)
+                xy.append(d.geom_xpos[g, 0:2].copy())
+            self.torque.append(float(np.max(np.abs(d.actuator_force[acts]) / limits)))
+
+    def summary(self) -> dict:
+        slides = [s for down, xy in self.soles.values() for s in stance_slides(np.array(down), np.array(xy))]
+        cm = np.array(slides) * 100
+        tq = np.array(self.torque)
+        return {
+            "body_steps": self.steps,
+            "steps_with_a_body_part_on_the_table_or_net": self.solid_steps,
+            "deepest_m": round(self.depth_m, 4),
+            "parts_on_the_table_or_net": dict(sorted(self.parts.items())),
+            "stances": len(slides),
+            "sole_slide_cm": {
+                "median": round(float(np.median(cm)), 2), "p90": round(float(np.percentile(cm, 90)), 2),
+                "max": round(float(cm.max()), 2), "over_1cm": int(np.sum(cm > 1.0)),
+            } if slides else None,
+            "torque_of_limit": {
+                "median": round(float(np.median(tq)), 3), "p99": round(float(np.percentile(tq, 99)), 3),
+                "steps_at_limit": int(np.sum(tq >= 0.999)),
+            } if len(tq) else None,
+        }  # fmt: skip
 
 
 def rally_ends(events: list[dict], strokes: list[dict]) -> dict[str, int]:
@@ -109,10 +230,10 @@ def strokes_by_steps(events: list[dict], strokes: list[dict]) -> dict[str, str]:
 
 
 def measure(players: tuple[PlayerSpec, PlayerSpec], points: int, seed: int, out: Path | None) -> dict:
-    with _Players() as made:
+    with _Players() as made, _BodyWatch(made) as watch:
         start = time.perf_counter()
         rec = simulate(MatchSettings(mode="rally", points=points, seed=seed, players=players))
-        wall = time.perf_counter() - start
+        wall = time.perf_counter() - start - watch.cost_s
     strokes = [dict(c, player=p.side) for p in made for c in p.contacts]
     if out is not None:
         from sim_backend.io.recording import save_recording
@@ -143,6 +264,7 @@ def measure(players: tuple[PlayerSpec, PlayerSpec], points: int, seed: int, out:
         "voids": voids,
         "rally_ends": rally_ends(rec.events, strokes),
         "strokes_off_by_steps": strokes_by_steps(rec.events, strokes),
+        "bodies": watch.summary(),
         "simulated_s": round(rec.duration_s, 1),
         "wall_s": round(wall, 1),
         "real_time_factor": round(rec.duration_s / wall, 2),
