@@ -83,7 +83,7 @@ class _BodyWatch:
         self.steps = self.solid_steps = 0
         self.depth_m = 0.0
         self.parts: dict[str, int] = {}
-        self.soles: dict[int, tuple[list, list]] = {}
+        self.soles: dict[tuple, tuple[list, list]] = {}  # (group, player, foot) -> planted flags, positions
         self.torque: list[float] = []
         self.cost_s = 0.0  # the watching's own time (taken out of the run's wall clock)
         self._step, watch = BodyGroup.step, self
@@ -117,10 +117,10 @@ class _BodyWatch:
                 {i for i in range(m.ngeom) if name(i) in SOLID},
                 {i for i in range(m.ngeom) if any(k in name(i) for k in PADDLE_GEOMS)},
                 mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "floor"),
-                [(p.foot_geom_ids, p.actuator_ids, np.array([g.force_limit_nm for g in joint_gains(p.config)]))
+                [(p.foot_geom_ids, p.actuator_ids, np.array([g.force_limit_nm for g in joint_gains(p.config)]),
+                  next((pl for pl in self.players if pl.model is m and pl.p is p), None))
                  for p in group.world.players],
             )  # fmt: skip
-            group._watch_key = len(self.soles)
         solid, paddle, floor, players = group._watch
         self.steps += 1
         touching, on_floor = False, set()
@@ -138,14 +138,12 @@ class _BodyWatch:
                 part = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, other) or str(other)
                 self.parts[part] = self.parts.get(part, 0) + 1
         self.solid_steps += touching
-        for k, (feet, acts, limits) in enumerate(players):
-            index = group.world.players[k]
-            wbc = next((pl for pl in self.players if pl.model is m and pl.p is index), None)
+        for k, (feet, acts, limits, wbc) in enumerate(players):
             swinging = (
                 set() if wbc is None else {st.foot for st in wbc.steps if st.t_lift_s <= wbc._t < st.t_land_s}
             )
             for j, g in enumerate(feet):
-                down, xy = self.soles.setdefault((group._watch_key + k) * 2 + j, ([], []))
+                down, xy = self.soles.setdefault((id(group), k, j), ([], []))
                 down.append(int(g) in on_floor and j not in swinging)
                 xy.append(d.geom_xpos[g, 0:2].copy())
             self.torque.append(float(np.max(np.abs(d.actuator_force[acts]) / limits)))

@@ -31,7 +31,7 @@ from sim_backend.skill.ball_control import (
 )
 from sim_backend.skill.reference import Placement, Stroke, StrokeLibrary
 from sim_backend.wbc import tasks as T
-from sim_backend.wbc.aim import face_for_stroke, partial_turn, planner_faces, turn_between
+from sim_backend.wbc.aim import face_for_stroke, partial_turn, planner_faces
 from sim_backend.wbc.balance import BalancePlan
 from sim_backend.wbc.body import BodyController, Command, StepLog, SwingGoal
 from sim_backend.wbc.choice import StanceChooser
@@ -42,7 +42,6 @@ from sim_backend.wbc.segment import Blend, Segment
 from sim_backend.wbc.stance import authored_shift, com_drop, paced_library, reach_steps, whole_body_library
 from sim_backend.wbc.track import ClipKinematics, ClipTrack, TrackSample, rotation_vector
 from sim_backend.world.body_world import FALL_PELVIS_Z_M, PlayerIndex
-from sim_backend.world.dimensions import BALL, PADDLE
 
 # Stroke -> {player config: its ClipTrack at pace 1}; strokes are compared by identity and dropped with them.
 _SHARED_TRACKS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
@@ -299,12 +298,7 @@ class WholeBodyPlayer:
             n, miss = face_for_stroke(self.planner, at, swing, target_xy, toward, plans,
                                       self.cfg.face_tolerance_m, self.cfg.face_turn_cost_m_per_rad,
                                       math.radians(self.cfg.face_turn_limit_deg))  # fmt: skip
-        face = 1.0 if np.dot(n, n_clip) > 0 else -1.0
-        want = np.asarray(at.pos) - (BALL.radius_m + PADDLE.blade_half_thickness_m) * n
-        seg.paddle_shift = want - c.paddle_pos
-        seg.face_turn = turn_between(n_clip, face * n)
-        seg.aim_miss_m = miss
-        seg.aim_normal = np.asarray(n, float)
+        seg.aim_face(at.pos, np.asarray(n, float), miss)
 
     def act(self, t_s: float, data: mujoco.MjData, paddle=None) -> StepLog:
         """One body step: this instant's command to the QP; torques written to the motors. `data`'s position

@@ -16,9 +16,8 @@ import numpy as np
 
 from sim_backend.ballistics.flight import BallState
 from sim_backend.skill.ball_control import far_half_centre
-from sim_backend.wbc.aim import axis_turn, face_for_stroke, in_safe_court, landing_xy, turn_between
+from sim_backend.wbc.aim import axis_turn, face_for_stroke, in_safe_court, landing_xy
 from sim_backend.wbc.segment import Segment
-from sim_backend.world.dimensions import BALL, PADDLE
 
 # What a rollout saves and puts back on the player (besides its event and contact lists and the QP's warm start).
 _STATE = ("segment", "steps", "balance", "balance_end_s", "blend", "last_sample", "last", "_data", "_t")
@@ -65,7 +64,7 @@ def predict_paddle(player, t_s: float, data: mujoco.MjData, seg: Segment) -> np.
 
 def reaim(player, t_s: float, data: mujoco.MjData, seg: Segment) -> None:
     """Shortly before the contact: where the ball goes with the paddle velocity the body will have at the
-    contact step (a rollout, `_predict_paddle`); where the aimed face would no longer land it on the far
+    contact step (a rollout, `predict_paddle`); where the aimed face would no longer land it on the far
     half, the face aimed again for that velocity (the arm at the end of its reach arrives slower than the
     clip's swing: measured in rallies, the pushes that landed on their own side met the ball at 0.2-0.75
     of their goal speed)."""
@@ -90,13 +89,8 @@ def reaim(player, t_s: float, data: mujoco.MjData, seg: Segment) -> None:
         player.events.append(f"t={t_s:.3f}: the paddle will meet the ball at {np.linalg.norm(v):.2f} m/s; "
                            "no face near the aimed one lands it")  # fmt: skip
         return
-    c = seg.at_contact
-    n_clip = c.paddle_rot[:, 2]
-    face = 1.0 if np.dot(n, n_clip) > 0 else -1.0
-    seg.paddle_shift = np.asarray(at.pos) - (BALL.radius_m + PADDLE.blade_half_thickness_m) * n - c.paddle_pos
-    seg.face_turn = turn_between(n_clip, face * n)
     turned = math.degrees(math.acos(float(np.clip(abs(n @ seg.aim_normal), 0.0, 1.0))))
-    seg.aim_normal, seg.aim_miss_m = np.asarray(n, float), miss
+    seg.aim_face(at.pos, np.asarray(n, float), miss)
     player.events.append(f"t={t_s:.3f}: the paddle will meet the ball at {np.linalg.norm(v):.2f} m/s; "
                        f"face aimed again ({turned:.1f} deg)")  # fmt: skip
 

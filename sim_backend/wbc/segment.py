@@ -9,7 +9,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sim_backend.skill.ball_control import StrokeChoice
+from sim_backend.wbc.aim import turn_between
 from sim_backend.wbc.track import ClipTrack, TrackSample, blend_sample
+from sim_backend.world.dimensions import BALL, PADDLE
 
 
 @dataclass
@@ -38,6 +40,18 @@ class Segment:
     aim_normal: np.ndarray | None = None  # the aimed face's normal (toward the ball)
     reaim: bool = False  # aim the face again from a rollout of the body shortly before the contact
     predicted_vel: np.ndarray | None = None  # the rollout's paddle velocity at the contact step
+
+    def aim_face(self, ball_pos, n: np.ndarray, miss_m: float) -> None:
+        """Aim the contact at the face normal `n` (toward the ball at `ball_pos`): the paddle's centre where that
+        face touches the ball, the turn from the clip's face at the contact (`at_contact`), the landing miss."""
+        c = self.at_contact
+        n_clip = c.paddle_rot[:, 2]  # the forehand face's normal
+        face = 1.0 if np.dot(n, n_clip) > 0 else -1.0
+        want = np.asarray(ball_pos) - (BALL.radius_m + PADDLE.blade_half_thickness_m) * np.asarray(n)
+        self.paddle_shift = want - c.paddle_pos
+        self.face_turn = turn_between(n_clip, face * np.asarray(n))
+        self.aim_normal = np.asarray(n, float)
+        self.aim_miss_m = miss_m
 
     def sample(self, t_s: float) -> TrackSample:
         """The clip at `t_s`; after `slow_from_s` its time runs at `slow` (the follow-through, slowed:

@@ -96,9 +96,7 @@ def paddle_task(qp: InverseDynamicsQP, data: mujoco.MjData, goal: PaddleGoal, we
     if spin_scale != 1.0:
         n = goal.rot[:, 2]
         m = np.eye(3) - (1.0 - spin_scale) * np.outer(n, n)
-        task.a = task.a.copy()
-        task.a[3:6] = m @ task.a[3:6]
-        task.b = task.b.copy()
+        task.a[3:6] = m @ task.a[3:6]  # (both arrays are this task's own: `jacobians` copies)
         task.b[3:6] = m @ task.b[3:6]
     return task
 

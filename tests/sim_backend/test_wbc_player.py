@@ -12,8 +12,9 @@ import pytest
 
 from sim_backend.settings import WBC_CONTROLLER, MatchSettings, PlayerSpec
 from sim_backend.skill.reference import StrokeLibrary
+from sim_backend.wbc.aim import turn_between
 from sim_backend.wbc.footsteps import StepTiming
-from sim_backend.wbc.player import WbcPlayerConfig, WholeBodyPlayer, turn_between
+from sim_backend.wbc.player import WbcPlayerConfig, WholeBodyPlayer
 from sim_backend.wbc.stance import paced_stroke, reach_ends, reach_steps
 from sim_backend.world.body_world import READY_KEY, build_body_world
 from sim_backend.world.humanoid import PlayerConfig, joint_gains
