@@ -3,7 +3,12 @@
 - Skill accuracy: the nearest-centroid skill classifier of the motion library
   (training.motions.classifier), fitted on the reference clips only, names the commanded skill from
   the simulated paddle state at contact (paddle position from the pelvis, face normal and velocity,
-  in the heading frame).
+  in the heading frame). The reference clips are those the controller plays: the authored library
+  for the learned rows (what they were trained on), the feasible library (presets/motions_feasible,
+  the strokes recorded from the body) for the whole-body controller, whose row also gives the
+  accuracy against the authored clips (`skill_accuracy_authored`). The two libraries' contact states
+  differ by more than the classifier's spread in places (the feasible forehand drive's face turned
+  2.4 standard deviations of the authored clips' left of theirs, its smash 4.8 m/s slower).
 - Discriminator score (our reading of Eq. 10): one test discriminator per skill
   (training.motions.discriminators), trained apart from every policy on the reference clips alone
   (that skill's clips positive, all other stroke clips negative): an L2-regularised logistic
@@ -52,18 +57,26 @@ def stroke_contact_features(rec: StrokeRecord) -> np.ndarray:
     return np.concatenate([heading @ (pos - root[0:3]), heading @ paddle_normal(quat), heading @ vel])
 
 
-def summarize(result: DrillResult, clips: Sequence[MotionClip], discriminators: TestDiscriminators) -> dict:
-    strokes = result.strokes
-    hit = [s for s in strokes if s.hit and s.window is not None]
+def skill_accuracy(strokes: Sequence[StrokeRecord], clips: Sequence[MotionClip]) -> float:
+    """The fraction of `strokes` whose contact state the nearest-centroid classifier fitted on `clips`' contact
+    frames names as the commanded skill (nan without strokes)."""
+    if not strokes:
+        return math.nan
     strokes_clips = [c for c in clips if c.contact_frame >= 0]
     classifier = NearestCentroid.fit(
         np.stack([contact_features(c) for c in strokes_clips]), [c.skill for c in strokes_clips]
     )
-    accuracy = (
-        float(np.mean([classifier.predict(stroke_contact_features(s))[0] == s.skill for s in hit]))
-        if hit
-        else math.nan
-    )
+    predicted = classifier.predict(np.stack([stroke_contact_features(s) for s in strokes]))
+    return float(np.mean([p == s.skill for p, s in zip(predicted, strokes, strict=True)]))
+
+
+def summarize(result: DrillResult, clips: Sequence[MotionClip], discriminators: TestDiscriminators,
+              classifier_clips: Sequence[MotionClip] | None = None) -> dict:  # fmt: skip
+    """Table 1's metrics of `result`. The skill classifier is fitted on `classifier_clips` (the reference
+    strokes the controller plays; default `clips`, those its discriminators are fitted on)."""
+    strokes = result.strokes
+    hit = [s for s in strokes if s.hit and s.window is not None]
+    accuracy = skill_accuracy(hit, clips if classifier_clips is None else classifier_clips)
     disc = float(np.mean([discriminators.score(s.skill, s.window) for s in hit])) if hit else math.nan
     per_skill = []
     for skill in SKILLS:

@@ -15,7 +15,7 @@ from sim_backend.skill.reference import StrokeLibrary
 from sim_backend.wbc.player import WbcPlayerConfig, WholeBodyPlayer
 from sim_backend.world.humanoid import PlayerConfig
 from training.drill import run_drill
-from training.evaluation.metrics import summarize
+from training.evaluation.metrics import skill_accuracy, summarize
 from training.motions.discriminators import TestDiscriminators
 
 ROW_WBC = "whole-body controller"
@@ -44,6 +44,19 @@ def contact_step_quality(contacts: list[dict]) -> dict:
     return out
 
 
+def skill_played(strokes: list, contacts: list[dict]) -> float:
+    """The fraction of the strokes that touched the ball played with the commanded skill (the stroke the
+    player scheduled for that contact: its contact record within 30 ms of the ball's contact)."""
+    times = np.array([c["t_s"] for c in contacts], float)
+    same = []
+    for s in strokes:
+        if not s.hit or s.contact_ball is None or not len(times):
+            continue
+        i = int(np.argmin(np.abs(times - s.contact_ball.t_s)))
+        same.append(abs(times[i] - s.contact_ball.t_s) <= 0.03 and contacts[i]["skill"] == s.skill)
+    return float(np.mean(same)) if same else float("nan")
+
+
 def evaluate_wbc(library: StrokeLibrary, clips: list[MotionClip], balls: int, hard_balls: int, seed: int,
                  disc: TestDiscriminators | None = None, config: WbcPlayerConfig = WbcPlayerConfig()) -> dict:  # fmt: skip
     """The row: both ball distributions, `seed` as the learned rows use it (the same balls)."""
@@ -64,7 +77,11 @@ def evaluate_wbc(library: StrokeLibrary, clips: list[MotionClip], balls: int, ha
         result = run_drill(PlayerConfig(), make, n, spec, seed=seed, motors=True)
         wall = time.perf_counter() - start
         pl = players[0]
-        out[key] = summarize(result, clips, disc) | {
+        played = [st.clip for ss in pl.library.strokes.values() for st in ss]  # the strokes it plays
+        hit = [s for s in result.strokes if s.hit and s.window is not None]
+        out[key] = summarize(result, clips, disc, classifier_clips=played) | {
+            "skill_accuracy_authored": skill_accuracy(hit, clips),
+            "skill_played": skill_played(result.strokes, pl.contacts),
             "wall_s": round(wall, 1),
             "falls": sum(s.fell for s in result.strokes),
             "contact_step": contact_step_quality(pl.contacts),
