@@ -78,10 +78,10 @@ def evaluate_wbc(library: StrokeLibrary, clips: list[MotionClip], balls: int, ha
         wall = time.perf_counter() - start
         pl = players[0]
         played = [st.clip for ss in pl.library.strokes.values() for st in ss]  # the strokes it plays
-        hit = [s for s in result.strokes if s.hit and s.window is not None]
+        hit = [s for s in result.strokes if s.hit and s.window is not None]  # what the accuracies count
         out[key] = summarize(result, clips, disc, classifier_clips=played) | {
             "skill_accuracy_authored": skill_accuracy(hit, clips),
-            "skill_played": skill_played(result.strokes, pl.contacts),
+            "skill_played": skill_played(hit, pl.contacts),
             "wall_s": round(wall, 1),
             "falls": sum(s.fell for s in result.strokes),
             "contact_step": contact_step_quality(pl.contacts),
