@@ -506,8 +506,8 @@ def _bake_markers(scene: bpy.types.Scene, rec, to_frame) -> None:
             name += f" P{e['player']}"
         if e["kind"] == "bounce":
             name += f" side {e['side']}"
-        if e["kind"] == "hit" and e.get("skill"):
-            name += f" {e['skill']}"
+        if e["kind"] == "hit" and (e.get("played") or e.get("skill")):
+            name += f" {e.get('played') or e['skill']}"  # the stroke played (the one asked for may differ)
         if e["kind"] == "hit" and e.get("target"):
             name += f" -> ({e['target'][0]:.2f}, {e['target'][1]:.2f})"  # the strategy's landing target
         if e["kind"] == "point":

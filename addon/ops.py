@@ -186,6 +186,13 @@ class TABLETENNIS_OT_simulate(bpy.types.Operator):
         settings = context.scene.tabletennis
         settings.progress = 1.0
         settings.status = f"Simulated: {path.name}"
+        if settings.shots:
+            try:
+                planned, sent = shots.record_results(settings, load_recording(path).events)
+            except Exception as e:  # the recording is there; only the shot list's report is missing
+                settings.status += f"; the shots' results could not be read: {e}"
+            else:
+                settings.status += f"; {planned} of {sent} listed shots played as planned (Shots panel)"
         if settings.bake_after_simulate:
             bpy.ops.tabletennis.bake()
 
@@ -197,6 +204,7 @@ class TABLETENNIS_OT_simulate(bpy.types.Operator):
             self.report({"ERROR"}, settings.status)
             return {"CANCELLED"}
         shots.sync_targets(settings)
+        shots.clear_results(settings)
         request = props.settings_request(settings)
         out = recording_path(settings)
         refused = person.write_person_poses(context.scene, settings, request, out)

@@ -112,6 +112,8 @@ class TABLETENNIS_UL_shots(bpy.types.UIList):
         row.label(text=f"{index + 1}", icon="ERROR" if problem else "DOT")
         row.prop(shot, "player", text="")
         row.prop(shot, "skill", text="")
+        if shot.result_status:
+            row.label(text="", icon=shots.RESULT_ICONS.get(shot.result_status, "DOT"))
         if shots.target_in_scene(context.scene, shot):
             row.prop(shot.target_object, "location", index=0, text="x")
             row.prop(shot.target_object, "location", index=1, text="y")
@@ -140,6 +142,15 @@ class TABLETENNIS_PT_shots(_Panel, bpy.types.Panel):
             box.label(text=line, icon="ERROR")
         if settings.shots:
             layout.label(text="Drag the target empties on the table; Simulate reads where they are.")
+        played = [(i, s) for i, s in enumerate(settings.shots) if s.result]
+        if played:
+            box = layout.box()
+            box.label(text="The last Simulate:")
+            col = box.column(align=True)
+            for i, shot in played:
+                col.label(
+                    text=f"{i + 1}. {shot.result}", icon=shots.RESULT_ICONS.get(shot.result_status, "DOT")
+                )
         box = layout.box()
         box.label(text="Serve")
         box.prop(settings, "toss_height_m")

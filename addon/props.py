@@ -296,6 +296,14 @@ class TTS_Shot(bpy.types.PropertyGroup):
         type=bpy.types.Object,
         poll=_is_empty,
     )
+    # What the last Simulate made of it (shots.record_results): one of sim_backend.match.shot_report's
+    # statuses, or "not sent"; "" before any Simulate.
+    result_status: StringProperty(
+        name="Result status",
+        description="How the last Simulate played this shot: as planned, another stroke, not on the far half, not played or not sent",
+        default="",
+    )
+    result: StringProperty(name="Result", description="What the last Simulate made of this shot", default="")
 
 
 class TTS_Settings(bpy.types.PropertyGroup):

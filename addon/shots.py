@@ -85,3 +85,31 @@ def sync_targets(settings: props.TTS_Settings) -> None:
     for shot in settings.shots:
         if shot.target_object is not None:
             shot.target = props.shot_target_xy(shot)
+
+
+RESULT_ICONS = {"as planned": "CHECKMARK", "another stroke": "INFO", "not on the far half": "ERROR",
+                "not played": "CANCEL", "not sent": "CANCEL"}  # fmt: skip
+
+
+def clear_results(settings: props.TTS_Settings) -> None:
+    for shot in settings.shots:
+        shot.result_status, shot.result = "", ""
+
+
+def record_results(settings: props.TTS_Settings, events: list[dict]) -> tuple[int, int]:
+    """Each shot's result in the last Simulate's recording `events` (sim_backend.match.shot_report); a shot
+    the simulation was not given (its player does not play the shot list) says so. Returns (as planned,
+    shots sent)."""
+    ensure_sim_backend()
+    from sim_backend.match.shot_report import AS_PLANNED, shot_report
+
+    sent = props._sent_shots(settings)
+    results = shot_report(events, sent)
+    for shot in settings.shots:
+        shot.result_status, shot.result = (
+            "not sent",
+            "not simulated: its player's strategy is not the shot list",
+        )
+    for shot, r in zip(sent, results, strict=True):
+        shot.result_status, shot.result = r.status, r.text
+    return sum(r.status == AS_PLANNED for r in results), len(sent)

@@ -99,6 +99,16 @@ class Strategies:
             strategy.new_point()
 
 
+def hit_detail(player, shot: Shot, place: int | None) -> dict:
+    """What a hit event adds about its shot: the shot list's place (None: not from the list), the skill the
+    player played (a player that does not say plays the one asked for) and, where it is another, why."""
+    played, why = player.played_skill() if hasattr(player, "played_skill") else (shot.skill, None)
+    out: dict = {"shot": place, "played": played or shot.skill}
+    if why:
+        out["why"] = why
+    return out
+
+
 def _serve_target(rng: np.random.Generator, server: int, settings: MatchSettings) -> tuple[float, float]:
     """Where a serve should land: the settings' point in the receiver's view, or a random one."""
     sign = -side_sign(server)  # the receiver's half
@@ -234,6 +244,9 @@ def simulate(
             surface = int(contacts.surface[i])
             hitter = surface - 3 if surface >= 3 else None
             shot = current_shot.pop(hitter, None) if hitter is not None else None
+            detail = None
+            if hitter is not None and shot is not None:
+                detail = hit_detail(players[hitter], shot, picker.shots.unplayed.get(hitter, (None,))[0])
             if hitter is not None and chooses[hitter]:
                 picker.played(hitter)
             outcome = referee.contact(
@@ -245,6 +258,7 @@ def simulate(
                 contacts.spin_in[i],
                 target=shot.target_xy if shot else None,
                 skill=shot.skill if shot else None,
+                detail=detail,
             )
             after = BallState(
                 float(contacts.t_s[i]),

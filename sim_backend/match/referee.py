@@ -59,8 +59,10 @@ class Referee:
         spin_in: np.ndarray,
         target: tuple[float, float] | None = None,
         skill: str | None = None,
+        detail: dict | None = None,
     ) -> RallyOutcome | None:
-        """Log and judge one contact (surface codes as in ball_world: 3 + k is player k's paddle)."""
+        """Log and judge one contact (surface codes as in ball_world: 3 + k is player k's paddle); a paddle
+        contact's event carries `detail` too (the shot list's place, the skill played and why)."""
         if self.events and t_s < self.events[-1]["t"]:
             # A contact found only in the block after the one at whose end an event was logged (a void,
             # the ball leaving the area) is dated back up to a substep, maybe before it: keep time order.
@@ -87,6 +89,7 @@ class Referee:
                 "vel_out": [float(v) for v in vel_out],
                 "target": None if target is None else [float(target[0]), float(target[1])],
                 "skill": skill,
+                **(detail or {}),
             }
         )
         if not self.in_play:

@@ -159,6 +159,15 @@ class HumanoidRuntime:
     def frames_ahead(self, t: float) -> int:
         return 1
 
+    def played_skill(self) -> tuple[str | None, str | None]:
+        """The skill of the stroke the controller plays now and, where it is not the one asked for, why
+        (None, None: no stroke, or a controller that does not say)."""
+        c = self.controller
+        if hasattr(c, "played_skill"):
+            return c.played_skill()
+        choice = getattr(c, "choice", None)
+        return (getattr(choice, "skill", None), None)
+
     def plan_return(
         self, ball: BallState, target_xy, bounced, flight_time_range_s, max_speed, forehand, skill=None
     ) -> bool:

@@ -6,6 +6,7 @@ the contact-height mismatch (the clips keep their contact height) and a late sta
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -48,6 +49,9 @@ class StanceChooser:
         self.feet0 = feet0
         self.timing = timing
         self.before = steps_before_contact_s
+        # After `choose` gave the commanded skill up for another: how far its best stance was beyond what
+        # the steps reach (inf: none of its strokes could start in time); None when it did not.
+        self.gave_way_m: float | None = None
         self.costs = costs
         self.forward_limit = forward_limit or {}
 
@@ -136,9 +140,11 @@ class StanceChooser:
         if skill is not None:
             check_skill(skill)
         best = self._best(states, now_s, facing_yaw, feet_now, t_free_s, skill, lateral_sign, body_xy)
+        self.gave_way_m = None
         if skill is not None and (best is None or best.residual_m > self.costs.max_residual_m):
             other = self._best(states, now_s, facing_yaw, feet_now, t_free_s, None, lateral_sign, body_xy)
             if other is not None and (best is None or other.cost < best.cost):
+                self.gave_way_m = math.inf if best is None else best.residual_m
                 best = other
         if best is None:
             return None

@@ -215,6 +215,7 @@ class WholeBodyPlayer:
                                     self.lateral_sign, self.body_xy(data))  # fmt: skip
         if found is None:
             return False
+        gave_way = self.chooser.gave_way_m
         self._play(found.choice, target_xy, now_s, data)
         if not math.isfinite(self.segment.aim_miss_m):
             # No face of this stroke lands the ball: the next strokes in the chooser's order (the
@@ -230,7 +231,24 @@ class WholeBodyPlayer:
                     break
             else:
                 self._play(found.choice, target_xy, now_s, data, block=True)
+        played = self.segment.choice.skill
+        if skill is not None and played != skill:
+            if played != found.choice.skill:
+                why = f"no face of the {found.choice.skill.replace('_', ' ')} chosen first lands the ball"
+            elif gave_way is not None and math.isfinite(gave_way):
+                why = f"the {skill.replace('_', ' ')}'s stance was {gave_way:.2f} m beyond where the feet could step in time"
+            else:
+                why = f"no {skill.replace('_', ' ')} stroke could start in time"
+            self.segment.why_other = why
         return True
+
+    def played_skill(self) -> tuple[str | None, str | None]:
+        """The skill of the stroke playing now (None: the ready stance) and, where it is not the skill asked
+        for, why."""
+        seg = self.segment
+        if seg is None or seg.choice is None:
+            return None, None
+        return seg.choice.skill, seg.why_other
 
     def _play(self, choice: StrokeChoice, target_xy, now_s: float, data: mujoco.MjData,
               normal: np.ndarray | None = None, block: bool = False) -> None:  # fmt: skip

@@ -50,6 +50,19 @@ def test_shot_targets_are_empties_on_the_table_that_simulate_reads(scene, tmp_pa
     assert strokes[0]["skill"] == "forehand_push" and strokes[0]["target"] == pytest.approx(
         [0.9, -0.4], abs=1e-6
     )
+    # The Shots panel's results, against the recording's own events: the listed shot's hit and where the
+    # ball came down next; the shot that was not sent says so.
+    k = rec.events.index(strokes[0])
+    assert strokes[0]["shot"] == 0 and strokes[0]["played"] == "forehand_push"
+    down = next(e for e in rec.events[k + 1 :] if e["kind"] in ("bounce", "floor", "hit"))
+    if down["kind"] == "bounce" and down["side"] == 1:
+        miss = math.dist(down["pos"][:2], (0.9, -0.4))
+        assert first.result_status == "as planned" and f"landed {miss:.2f} m from the target" in first.result
+    else:
+        assert first.result_status == "not on the far half"
+    assert second.result_status == "not sent" and "not the shot list" in second.result
+    planned = int(first.result_status == "as planned")
+    assert f"{planned} of 1 listed shots played as planned" in s.status
     # Removing a shot removes its own empty only.
     user_empty = bpy.data.objects.new("user empty", None)
     scene.collection.objects.link(user_empty)

@@ -242,6 +242,47 @@ def test_a_commanded_stroke_whose_face_cannot_land_the_ball_gives_way_to_another
     seg = player.segment
     assert seg.choice.skill == own.choice.skill and math.isfinite(seg.aim_miss_m)
     assert any(f"instead of the {commanded}" in e for e in player.events)
+    assert player.played_skill() == (
+        own.choice.skill,
+        "no face of the backhand push chosen first lands the ball",
+    )
+
+
+def test_a_commanded_skill_whose_stance_the_feet_cannot_reach_says_how_far_it_was(library) -> None:
+    """The first drill ball (of seeds 0, 1, ...) for which some skill's best stance is further than the
+    chooser lets the arm reach: asked for that skill, the player plays another and names that distance."""
+    from sim_backend.ballistics.flight import BallState
+    from sim_backend.ballistics.launcher import BallLauncher, LaunchSpec
+    from sim_backend.skill.catalog import SKILLS
+
+    player, d = _ready_player(library)
+    feet, t_free = player._planted_feet(0.0, d)
+    found = None
+    for seed in range(10):
+        shot = BallLauncher(0, LaunchSpec(), BallPhysics()).sample(np.random.default_rng(seed))
+        ball = BallState(0.0, shot.pos, shot.vel, shot.spin)
+        states = player.control.strikable(ball, player.side, False)
+        for skill in SKILLS:
+            best = player.chooser._best(states, 0.0, player.facing_yaw, feet, t_free, skill, player.lateral_sign,
+                                        player.body_xy(d))  # fmt: skip
+            if best is not None and best.residual_m > player.chooser.costs.max_residual_m:
+                found = (ball, skill, best.residual_m)
+                break
+        if found:
+            break
+    assert found is not None
+    ball, commanded, residual = found
+    assert player.plan(ball, False, (0.8, 0.0), commanded, 0.0, d)
+    played, why = player.played_skill()
+    assert played != commanded
+    assert (
+        why
+        == f"the {commanded.replace('_', ' ')}'s stance was {residual:.2f} m beyond where the feet could step in time"
+    )
+    # Asked for the skill it plays, it says nothing.
+    player.reset(0.0, d)
+    assert player.plan(ball, False, (0.8, 0.0), played, 0.0, d)
+    assert player.played_skill() == (played, None)
 
 
 def _play_one_ball(player_config: dict, shot_index: int, skill: str, target=(0.8, 0.0)):
