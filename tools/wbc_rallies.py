@@ -70,6 +70,15 @@ def stance_slides(planted: np.ndarray, xy: np.ndarray, min_steps: int = MIN_STAN
     return out
 
 
+def contact_slip_velocity(m, d, body: int, points: np.ndarray) -> np.ndarray:
+    """(2,) the mean floor-plane velocity of `body`'s material points at `points` (k, 3), world: what its floor
+    contacts slide at (a sole rolling about its contact, or lifting its heel, moves its centre, not these)."""
+    vel = np.zeros(6)
+    mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, body, vel, 0)  # (angular, linear) at xpos, world
+    arms = np.asarray(points, float) - d.xpos[body]
+    return (vel[3:6] + np.cross(vel[0:3], arms)).mean(axis=0)[0:2]
+
+
 class _BodyWatch:
     """Every body step of the run (BodyGroup.step wrapped): body parts (not the paddle) touching the table,
     net or posts and how deep, each sole's position while it is planted (on the floor, and planted in its
@@ -84,6 +93,8 @@ class _BodyWatch:
         self.depth_m = 0.0
         self.parts: dict[str, int] = {}
         self.soles: dict[tuple, tuple[list, list]] = {}  # (group, player, foot) -> planted flags, positions
+        # (group, player, foot) -> where its floor contacts have slid to (the slide velocity summed over steps)
+        self.slips: dict[tuple, list] = {}
         self.torque: list[float] = []
         self.cost_s = 0.0  # the watching's own time (taken out of the run's wall clock)
         self._step, watch = BodyGroup.step, self
@@ -98,9 +109,11 @@ class _BodyWatch:
 
         def reset(group, *args, **kwargs):
             # A new point puts the bodies back at their ready stance: every stance ends here.
-            for down, xy in self.soles.values():
+            for key, (down, xy) in self.soles.items():
                 down.append(False)
                 xy.append(xy[-1] if xy else np.zeros(2))
+                slip = self.slips[key]
+                slip.append(slip[-1] if slip else np.zeros(2))
             return watch._reset(group, *args, **kwargs)
 
         BodyGroup.step, BodyGroup.reset = watched, reset
@@ -123,12 +136,12 @@ class _BodyWatch:
             )  # fmt: skip
         solid, paddle, floor, players = group._watch
         self.steps += 1
-        touching, on_floor = False, set()
+        touching, on_floor = False, {}
         for i in range(d.ncon):
             c = d.contact[i]
             g1, g2 = int(c.geom1), int(c.geom2)
             if g1 == floor or g2 == floor:
-                on_floor.add(g2 if g1 == floor else g1)
+                on_floor.setdefault(g2 if g1 == floor else g1, []).append(c.pos.copy())
             if (g1 in solid) != (g2 in solid):
                 other = g2 if g1 in solid else g1
                 if other in paddle:
@@ -143,14 +156,26 @@ class _BodyWatch:
                 set() if wbc is None else {st.foot for st in wbc.steps if st.t_lift_s <= wbc._t < st.t_land_s}
             )
             for j, g in enumerate(feet):
-                down, xy = self.soles.setdefault((id(group), k, j), ([], []))
+                key = (id(group), k, j)
+                down, xy = self.soles.setdefault(key, ([], []))
                 down.append(int(g) in on_floor and j not in swinging)
                 xy.append(d.geom_xpos[g, 0:2].copy())
+                slip = self.slips.setdefault(key, [])
+                moved = slip[-1] if slip else np.zeros(2)
+                if int(g) in on_floor:
+                    body = int(m.geom_bodyid[g])
+                    moved = (
+                        moved + contact_slip_velocity(m, d, body, np.array(on_floor[int(g)])) * m.opt.timestep
+                    )
+                slip.append(moved)
             self.torque.append(float(np.max(np.abs(d.actuator_force[acts]) / limits)))
 
     def summary(self) -> dict:
         slides = [s for down, xy in self.soles.values() for s in stance_slides(np.array(down), np.array(xy))]
         cm = np.array(slides) * 100
+        slips = [s for key, (down, _) in self.soles.items()
+                 for s in stance_slides(np.array(down), np.array(self.slips[key]))]  # fmt: skip
+        slip_cm = np.array(slips) * 100
         tq = np.array(self.torque)
         return {
             "body_steps": self.steps,
@@ -162,6 +187,11 @@ class _BodyWatch:
                 "median": round(float(np.median(cm)), 2), "p90": round(float(np.percentile(cm, 90)), 2),
                 "max": round(float(cm.max()), 2), "over_1cm": int(np.sum(cm > 1.0)),
             } if slides else None,
+            # The floor contacts' own slide per stance (the sole centre above also moves when the sole rolls).
+            "contact_slide_cm": {
+                "median": round(float(np.median(slip_cm)), 2), "p90": round(float(np.percentile(slip_cm, 90)), 2),
+                "max": round(float(slip_cm.max()), 2), "over_1cm": int(np.sum(slip_cm > 1.0)),
+            } if slips else None,
             "torque_of_limit": {
                 "median": round(float(np.median(tq)), 3), "p99": round(float(np.percentile(tq, 99)), 3),
                 "steps_at_limit": int(np.sum(tq >= 0.999)),
