@@ -92,6 +92,7 @@ RESULT_ICONS = {"as planned": "CHECKMARK", "another stroke": "INFO", "not on the
 
 
 def clear_results(settings: props.TTS_Settings) -> None:
+    """Forget the last Simulate's results (a new one is starting: the old ones no longer apply)."""
     for shot in settings.shots:
         shot.result_status, shot.result = "", ""
 
