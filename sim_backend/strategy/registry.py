@@ -62,7 +62,8 @@ STRATEGIES: dict[str, StrategyInfo] = {
             "competitive",
             "Learned competitive",
             "A learned policy (CVAE, iterative behaviour cloning) that plays to win the point; learned with "
-            "floating players, it also wins 0.66 of its points against random play with two humanoids",
+            "floating players: with two humanoids it wins 0.50 of its points against random play (0.56 against "
+            "the human-like opponent), no better than random play itself",
             _learned("competitive"),
             _bundle("competitive"),
         ),
@@ -70,8 +71,8 @@ STRATEGIES: dict[str, StrategyInfo] = {
             "cooperative",
             "Learned cooperative",
             "A learned policy (CVAE, iterative behaviour cloning) that keeps the rally going; learned with "
-            "floating players: with humanoids, Random (or a shot list's random targets) keeps rallies longer (11 returns "
-            "against 5)",
+            "floating players: with humanoids, Random (or a shot list's random targets) keeps rallies far longer (22 "
+            "returns against 6)",
             _learned("cooperative"),
             _bundle("cooperative"),
         ),
