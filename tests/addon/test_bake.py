@@ -7,6 +7,7 @@ results.
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 
 import bpy
@@ -173,6 +174,17 @@ def test_markers_and_score_text(scene, rally_recording: Path) -> None:
     aimed = next(e for e in rec.events if e["kind"] == "hit" and e.get("target") and e.get("skill"))
     x, y = aimed["target"]
     assert f"hit P{aimed['player']} {aimed['skill']} -> ({x:.2f}, {y:.2f})" in markers
+    # A humanoid may play another stroke than the one asked for (its hit event says which): the marker names
+    # the stroke played. The same recording with that hit's stroke changed by hand, baked again.
+    edited = rally_recording.with_name("played_other.npz")
+    other = "backhand_push" if aimed["skill"] != "backhand_push" else "forehand_drive"
+    aimed.update(played=other, why="its stance was out of reach")
+    importlib.import_module("sim_backend.io.recording").save_recording(rec, edited)
+    _bake(scene, edited)
+    names = [m.name for m in scene.timeline_markers]
+    assert f"hit P{aimed['player']} {other} -> ({x:.2f}, {y:.2f})" in names
+    assert f"hit P{aimed['player']} {aimed['skill']} -> ({x:.2f}, {y:.2f})" not in names
+    _bake(scene, rally_recording)
     points = [e for e in rec.events if e["kind"] == "point"]
     assert points
     texts = [o for o in scene.objects if o.type == "FONT"]
