@@ -246,7 +246,7 @@ def simulate(
             shot = current_shot.pop(hitter, None) if hitter is not None else None
             detail = None
             if hitter is not None and shot is not None:
-                detail = hit_detail(players[hitter], shot, picker.shots.unplayed.get(hitter, (None,))[0])
+                detail = hit_detail(players[hitter], shot, picker.shots.handed(hitter))
             if hitter is not None and chooses[hitter]:
                 picker.played(hitter)
             outcome = referee.contact(

@@ -9,6 +9,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from sim_backend.skill.catalog import skill_words
+
 # A hit's flight ends at the next of these (the ball is struck again, or the point is over).
 _ENDS = ("hit", "point", "void", "let", "fault")
 
@@ -25,10 +27,6 @@ class ShotResult:
     text: str  # one line for the user
     played: str | None = None  # the skill played
     landing_error_m: float | None = None  # from the target, where the ball came down on the far half
-
-
-def _words(skill: str) -> str:
-    return skill.replace("_", " ")
 
 
 def _flight(events: list[dict], i: int) -> tuple[str, list | None]:
@@ -83,7 +81,7 @@ def shot_report(events: Sequence[dict], shots: Sequence) -> list[ShotResult]:
         }[where]
         if played != shot.skill:
             why = f" ({hit['why']})" if hit.get("why") else ""
-            text = f"played as a {_words(played)} instead{why}; {landed}"
+            text = f"played as a {skill_words(played)} instead{why}; {landed}"
             status = OTHER_STROKE
         elif where == "far":
             text, status = f"played as planned; {landed}", AS_PLANNED

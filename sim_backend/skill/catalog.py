@@ -40,6 +40,11 @@ SKILL_STYLES = {
 }
 
 
+def skill_words(name: str) -> str:
+    """A skill's name in a sentence: "forehand drive"."""
+    return SKILL_LABELS[name][0].lower()
+
+
 def check_skill(name: str) -> str:
     """The skill name if known; a ValueError naming the known skills otherwise."""
     if name not in SKILL_STYLES:

@@ -100,6 +100,10 @@ class ShotListQueue:
                 return Shot(shot.skill, target, player)
         return None
 
+    def handed(self, player: int) -> int | None:
+        """The list place of the shot handed to `player` and not yet struck (None: none is)."""
+        return self.unplayed[player][0] if player in self.unplayed else None
+
     def played(self, player: int) -> None:
         self.unplayed.pop(player, None)
 

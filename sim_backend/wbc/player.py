@@ -29,6 +29,7 @@ from sim_backend.skill.ball_control import (
     far_half_centre,
     serve_toss_point,
 )
+from sim_backend.skill.catalog import skill_words
 from sim_backend.skill.reference import Placement, Stroke, StrokeLibrary
 from sim_backend.wbc import tasks as T
 from sim_backend.wbc.aim import face_for_stroke, partial_turn, planner_faces
@@ -233,12 +234,13 @@ class WholeBodyPlayer:
                 self._play(found.choice, target_xy, now_s, data, block=True)
         played = self.segment.choice.skill
         if skill is not None and played != skill:
+            asked, first = skill_words(skill), skill_words(found.choice.skill)
             if played != found.choice.skill:
-                why = f"no face of the {found.choice.skill.replace('_', ' ')} chosen first lands the ball"
+                why = f"no face of the {first} chosen first lands the ball"
             elif gave_way is not None and math.isfinite(gave_way):
-                why = f"the {skill.replace('_', ' ')}'s stance was {gave_way:.2f} m beyond where the feet could step in time"
+                why = f"the {asked}'s stance was {gave_way:.2f} m beyond where the feet could step in time"
             else:
-                why = f"no {skill.replace('_', ' ')} stroke could start in time"
+                why = f"no {asked} stroke could start in time"
             self.segment.why_other = why
         return True
 
