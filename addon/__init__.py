@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import ops, ops_output, panels, prefs, presets, props
+from . import live, ops, ops_output, panels, prefs, presets, props
 from .backend import release_sim_backend
 
 CLASSES = (
@@ -16,6 +16,7 @@ CLASSES = (
     *prefs.CLASSES,
     *ops.CLASSES,
     *ops_output.CLASSES,
+    *live.CLASSES,
     *presets.CLASSES,
     *panels.CLASSES,
 )

@@ -68,10 +68,16 @@ def bake_file(context: bpy.types.Context, path: Path) -> bake.BakeResult:
     return result
 
 
-def simulate_problems(settings: props.TTS_Settings) -> list[str]:
+def simulate_problems(settings: props.TTS_Settings, live: bool = False) -> list[str]:
     """What stops a simulation before it starts: a setting that is not a number, unplayable shot targets,
-    strategies not shipped yet."""
+    strategies not shipped yet, a Person (live) player outside Play Live (`live`)."""
     out = props.non_finite(settings, "Simulation settings")
+    if not live:
+        out += [
+            f"player {i} is a Person (live): play it with Play Live in the 3D viewport"
+            for i, p in enumerate((settings.player_0, settings.player_1))
+            if p.kind == "live"
+        ]
     for i, player in enumerate((settings.player_0, settings.player_1)):
         out += props.non_finite(player, f"player {i}")
     for i, shot in enumerate(settings.shots):

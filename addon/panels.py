@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import bpy
 
-from . import props, shots
+from . import live, props, shots
 
 
 class _Panel:
@@ -62,6 +62,9 @@ class TABLETENNIS_PT_players(_Panel, bpy.types.Panel):
             if player.kind == "person":
                 box.prop(player, "person_object")
                 continue  # a person plays as the object moves: no strategy, no body
+            if player.kind == "live":
+                box.label(text="You play this side: Play Live (Simulate & Bake)", icon="HAND")
+                continue
             box.label(text="Strategy")
             row = box.row(align=True)
             for key in props.AVAILABLE_STRATEGIES:
@@ -172,6 +175,8 @@ class TABLETENNIS_PT_bake(_Panel, bpy.types.Panel):
         row = layout.row(align=True)
         row.operator("tabletennis.simulate", icon="PLAY")
         row.operator("tabletennis.bake", icon="KEYINGSET")
+        if live.live_side(settings) is not None:
+            layout.operator("tabletennis.play_live", icon="HAND")
         layout.prop(settings, "bake_after_simulate")
         col = layout.column(align=True)
         col.prop(settings, "frame_start")

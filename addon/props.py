@@ -105,6 +105,12 @@ class TTS_PlayerSettings(bpy.types.PropertyGroup):
                 "A simulated paddle that follows an object of yours (keyed or constrained): your choreography "
                 "strikes the ball physically and the other player answers it",
             ),
+            (
+                "live",
+                "Person (live)",
+                "You: a simulated paddle that follows your mouse in the 3D viewport while the match plays "
+                "(Play Live; the wheel moves it nearer or farther, Ctrl+wheel tilts, Shift+wheel turns the face)",
+            ),
         ),
         default="floating",
     )

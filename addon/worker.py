@@ -132,6 +132,8 @@ class SimulationJob:
             if kind == "progress":
                 value, _, self.text = rest.partition(" ")
                 self.fraction = float(value)
+            elif kind == "frame":
+                self._take_frame(rest)
             elif kind == "done":
                 self.result = Path(rest)
             elif kind == "error":
@@ -145,6 +147,9 @@ class SimulationJob:
             tail = "".join(self._stderr[-10:]).strip()
             self.error = f"the simulation process exited with code {self.process.returncode}: {tail}"
         return True
+
+    def _take_frame(self, rest: str) -> None:
+        """A live match's frame (LiveJob); a plain simulation shows none."""
 
     def wait(self, timeout_s: float | None = None) -> None:
         """Block until the child ends (tests and background mode only)."""
@@ -163,7 +168,57 @@ class SimulationJob:
                 self.process.wait()
 
 
+@dataclass
+class LiveJob(SimulationJob):
+    """A live match in a child process (sim_backend.match.live): poses in through its stdin, frames out.
+
+    `poll()` keeps the latest frame (`frame`) and the recording's meta from the first (`meta`)."""
+
+    frame: dict | None = None
+    meta: dict | None = None
+    frames_seen: int = 0
+
+    def start(self) -> None:
+        self.out.parent.mkdir(parents=True, exist_ok=True)
+        self.process = subprocess.Popen(
+            [sys.executable, "-u", str(Path(__file__)), "--live", json.dumps(self.request), str(self.out)],
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=child_environment(),
+        )
+        threading.Thread(target=self._read, args=(self.process.stdout, self._lines), daemon=True).start()
+        threading.Thread(target=self._drain_stderr, daemon=True).start()
+
+    def _send(self, line: str) -> None:
+        if self.process is None or self.process.poll() is not None or self.process.stdin is None:
+            return
+        try:
+            self.process.stdin.write(line + "\n")
+            self.process.stdin.flush()
+        except (BrokenPipeError, OSError, ValueError):  # the child has ended: poll() says how
+            pass
+
+    def send_pose(self, pos, quat) -> None:
+        """The person's paddle is here now (world frame, the forehand face along local +z)."""
+        self._send("pose " + " ".join(f"{float(v):.6f}" for v in (*pos, *quat)))
+
+    def stop(self) -> None:
+        """End the match (the point in play is voided); the child then saves the recording."""
+        self._send("stop")
+
+    def _take_frame(self, rest: str) -> None:
+        frame = json.loads(rest)
+        if "meta" in frame:
+            self.meta = frame.pop("meta")
+        self.frame = frame
+        self.frames_seen += 1
+
+
 def _main(argv: list[str]) -> int:
+    if argv and argv[0] == "--live":
+        return _live(argv[1:])
     request, out = json.loads(argv[0]), argv[1]
 
     def progress(fraction: float, text: str) -> bool:
@@ -176,6 +231,20 @@ def _main(argv: list[str]) -> int:
         print(f"error {type(e).__name__}: {e}", flush=True)
         return 1
     print(f"done {path}", flush=True)
+    return 0
+
+
+def _live(argv: list[str]) -> int:
+    request, out = json.loads(argv[0]), argv[1]
+    try:
+        from sim_backend.match.live import LiveMatch
+
+        match = LiveMatch(match_settings(request), lambda line: print(line, flush=True))
+        match.listen(sys.stdin)
+        match.run(out)
+    except Exception as e:  # reported to the add-on, which shows it to the user
+        print(f"error {type(e).__name__}: {e}", flush=True)
+        return 1
     return 0
 
 

@@ -16,6 +16,7 @@ from sim_backend.world.physics import BallPhysics
 MODES = ("rally", "match")
 # "person": a paddle following a person's poses (sim_backend.players.person), from PlayerSpec.poses.
 PLAYER_KINDS = ("floating", "humanoid", "person")
+LIVE_POSES = "live"  # a person's `poses` when they come live (sim_backend.match.live), not from a file
 # A floating player's limits by name (the profiles: sim_backend.players.limits.LIMIT_PROFILES).
 LIMITS = ("none", "human")
 # The controller name of the whole-body controller (PlayerSpec.controller, `simulate --controller wbc`).
@@ -52,7 +53,8 @@ class PlayerSpec:
     target_spread: float = 1.0
     aggressiveness: float = 0.0
     skill_weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0, 1.0)
-    # A person's pose file (CSV or JSON, sim_backend.io.poses): the paddle's pose over time.
+    # A person's pose file (CSV or JSON, sim_backend.io.poses): the paddle's pose over time; LIVE_POSES: the
+    # poses arrive while the match plays (sim_backend.match.live).
     poses: str = ""
 
     def style(self):
@@ -69,7 +71,8 @@ class PlayerSpec:
             if not isinstance(self.poses, str) or not self.poses:
                 raise SettingsError(f"{where}.poses: a person needs a pose file (CSV or JSON)")
             try:
-                load_poses(self.poses)
+                if self.poses != LIVE_POSES:
+                    load_poses(self.poses)
             except PoseError as e:
                 raise SettingsError(f"{where}.poses: {e}") from None
         if self.handedness not in ("right", "left"):

@@ -229,7 +229,8 @@ class RacketPlanner:
 
         The inverse of `plan_return` for a body whose swing speed is what it is: Gauss-Newton on the
         normal's azimuth and elevation from `normal0`, through the impact model with friction and the
-        flight predictor with drag and spin, steps of at most 0.15 rad.
+        flight predictor with drag and spin, steps of at most 0.15 rad (the last iteration takes no step,
+        so it computes no Jacobian).
         """
 
         def normal(az: float, el: float) -> Vec:
@@ -246,15 +247,15 @@ class RacketPlanner:
         el = math.asin(max(-1.0, min(1.0, normal0[2] / length)))
         best = (math.inf, az, el)
         h = 1e-3
-        for _ in range(iterations):
+        for k in range(iterations):
             e = miss(az, el)
             if e is None:
                 break
             err = math.hypot(*e)
             if err < best[0]:
                 best = (err, az, el)
-            if err < self.config.aim_tolerance_m:
-                break
+            if err < self.config.aim_tolerance_m or k == iterations - 1:
+                break  # on target, or no iteration left to take the step
             ea, ee = miss(az + h, el), miss(az, el + h)
             if ea is None or ee is None:
                 break

@@ -31,6 +31,9 @@ from sim_backend.world.body_world import FALL_PELVIS_Z_M
 from sim_backend.world.dimensions import GRAVITY_MPS2, TABLE
 
 Progress = Callable[[float, str], None]
+# What `simulate` shows a watcher at each recorded frame: t, the ball's position and quaternion, the
+# paddles' positions and quaternions, and each player's body poses (positions (B, 3), quaternions (B, 4)).
+Watch = Callable[[float, dict], None]
 
 TOSS_HOLD_S = 0.4
 
@@ -124,12 +127,18 @@ def simulate(
     progress: Progress | None = None,
     strategies: dict[int, Strategy] | None = None,
     frames: bool = True,
+    watch: Watch | None = None,
+    stop: Callable[[], bool] | None = None,
+    tracks: dict[int, object] | None = None,
 ) -> Recording:
     """Play `settings.points` points (or until the match is won) and return the recording.
 
     `strategies`: strategy objects that replace the named ones of these players (training collects
     demonstrations through them). `frames` False: a recording of the first and last frames only, with
-    all the events (training plays many points and reads only how they went)."""
+    all the events (training plays many points and reads only how they went). Live play
+    (sim_backend.match.live): `watch` sees every recorded frame as it is made; `stop` is asked after every
+    step and, once it says True, the point in play is voided ("ended") and the recording returned;
+    `tracks` gives person players their pose sources (a `PoseTrack` or live poses) instead of their files."""
     settings.validate()
     rng = np.random.default_rng(settings.seed)
     physics = settings.physics
@@ -139,7 +148,8 @@ def simulate(
     world = BallWorld(1, n_paddles=2, physics=physics)
     planner = RacketPlanner(physics)
     aero = Aero.from_physics(physics)
-    players, bodies = make_players(settings.players, planner, rng)
+    players, bodies = make_players(settings.players, planner, rng, tracks)
+    infos = [p.info() for p in players] if watch is not None else []
     # A person's paddle is given the velocity to its next pose at each write: every frame, or every body step.
     write_s = (
         frame_dt if bodies is None else substeps // max(1, round(frame_dt / bodies.dt_s)) * physics.timestep_s
@@ -191,6 +201,10 @@ def simulate(
         frames.body_pos.append(bpos)
         frames.body_quat.append(bquat)
         frames.qpos.append(joints)
+        if watch is not None:
+            watch(t_frame, {"ball_pos": frames.ball_pos[-1], "ball_quat": frames.ball_quat[-1],
+                            "paddle_pos": pos, "paddle_quat": rot, "body_pos": bpos, "body_quat": bquat,
+                            "score": referee.score, "players": infos})  # fmt: skip
 
     def plan_for(receiver: int, ball: BallState, bounced: bool) -> None:
         if not chooses[receiver]:
@@ -288,6 +302,16 @@ def simulate(
             elif out_of_area(pos)[0]:
                 referee.left_play(t, pos[0])
 
+    stopped = False
+
+    def ended() -> bool:
+        """Whether the caller has stopped the match (the point in play is then voided)."""
+        nonlocal stopped
+        if not stopped and stop is not None and stop():
+            stopped = True
+            referee.void("ended: the match was stopped", t)
+        return stopped
+
     total_points = settings.points
     while points_done < total_points and not referee.score.match_over:
         server = referee.score.server
@@ -315,7 +339,11 @@ def simulate(
         while t < hold_until - 1e-9:
             world.set_ball([0], toss_pos, (0, 0, 0))
             step_frame()
+            if ended():
+                break
         holding = False
+        if stopped:  # while the ball was in the server's hand
+            break
         world.set_ball([0], toss_pos, (0, 0, 0))
         toss_speed = math.sqrt(2.0 * GRAVITY_MPS2 * settings.toss_height_m)
         world.set_ball([0], toss_pos, (0, 0, toss_speed))
@@ -332,6 +360,8 @@ def simulate(
         start = t
         while referee.in_play:
             step_frame()
+            if ended():
+                break
             if t - start > settings.max_rally_s:
                 referee.void(f"rally longer than max_rally_s = {settings.max_rally_s} s", t)
             if progress is not None and progress(
@@ -344,9 +374,13 @@ def simulate(
         elif outcome is not None and outcome.kind in ("let", "void"):
             # A replayed point still costs time: cap the replays so a degenerate setup can't loop forever.
             points_done += 0.25
+        if stopped:
+            break
         end = t + settings.between_points_s
         while t < end - 1e-9:
             step_frame()
+            if ended():
+                break
         if progress is not None and progress(
             min(points_done / total_points, 1.0), f"point {math.ceil(points_done)}"
         ):

@@ -19,7 +19,7 @@ from sim_backend.players.floating import FloatingPaddlePlayer, PaddleCommand
 from sim_backend.players.humanoid import BodyGroup, HumanoidRuntime
 from sim_backend.players.limits import LIMIT_PROFILES
 from sim_backend.players.person import PersonRuntime
-from sim_backend.settings import WBC_CONTROLLER, PlayerSpec
+from sim_backend.settings import LIVE_POSES, WBC_CONTROLLER, PlayerSpec
 from sim_backend.world.humanoid import PlayerConfig
 from sim_backend.world.physics import BallPhysics
 
@@ -119,11 +119,12 @@ class FloatingRuntime:
 
 
 def make_players(
-    specs, planner: RacketPlanner, rng: np.random.Generator
+    specs, planner: RacketPlanner, rng: np.random.Generator, tracks: dict | None = None
 ) -> tuple[list[PlayerRuntime], object]:
     """Runtimes for the two players of a match, and the body group of its humanoids (None if none).
 
-    Each floating player draws its imprecision from its own stream of `rng`.
+    Each floating player draws its imprecision from its own stream of `rng`. A person plays the pose
+    source `tracks[i]` where given (live poses), else its pose file.
     """
     humanoid_sides = [i for i, spec in enumerate(specs) if spec.kind == "humanoid"]
     group = None
@@ -140,7 +141,14 @@ def make_players(
         if spec.kind == "floating":
             out.append(FloatingRuntime(i, spec, planner, stream))
         elif spec.kind == "person":
-            out.append(PersonRuntime(i, spec, planner, load_poses(spec.poses)))
+            track = (tracks or {}).get(i)
+            if track is None and spec.poses == LIVE_POSES:
+                raise ValueError(
+                    f"player {i}: a live person's poses need a live source (sim_backend.match.live)"
+                )
+            out.append(
+                PersonRuntime(i, spec, planner, track if track is not None else load_poses(spec.poses))
+            )
         else:
             if spec.controller == "none":
                 controller = None
