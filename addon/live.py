@@ -5,7 +5,9 @@ wall clock; this side sends it the paddle's pose as the mouse moves and shows ea
 on the add-on's own objects (ball, paddles, built-in players). The paddle is where the mouse's ray
 meets a vertical plane behind your end line (sim_backend.io.live.pose_on_plane), its forehand face
 toward the net: the wheel moves the plane nearer or farther, Ctrl+wheel tilts the face, Shift+wheel
-turns it. Esc ends: the point in play is voided, the recording is saved and baked like a simulated one.
+turns it. Where Blender's VR session is running, the controller in the playing hand drives the paddle
+instead (its grip pose, held as a shakehand paddle: sim_backend.io.live.controller_paddle). Esc ends: the
+point in play is voided, the recording is saved and baked like a simulated one.
 """
 
 from __future__ import annotations
@@ -138,8 +140,13 @@ class LiveSession:
     """One live match as the operator drives it: `event` for the mouse and wheel, `tick` on the timer,
     then `finished` once the child has saved the recording (`job.result`) or failed (`job.error`)."""
 
-    def __init__(self, context: bpy.types.Context, request: dict, out: Path, side: int) -> None:
+    def __init__(
+        self, context: bpy.types.Context, request: dict, out: Path, side: int, hand: str = "right"
+    ) -> None:
         self.scene = context.scene
+        self.hand = hand
+        self.controller_poses = 0  # poses from a VR controller
+        self.refused = 0  # controller poses outside the arena
         self.controls = LiveControls(side)
         self.job = worker.LiveJob(request, out)
         self.view: LiveView | None = None
@@ -158,6 +165,21 @@ class LiveSession:
             return False
         self.job.send_pose(*pose)
         self.poses_sent += 1
+        return True
+
+    def controller(self, location, rotation) -> bool:
+        """A VR controller's grip pose (world): the paddle held in it follows; False where it is outside the arena."""
+        from sim_backend.io.live import LivePoses, controller_paddle
+
+        pos, quat = controller_paddle(tuple(location), tuple(rotation), self.hand)
+        try:
+            LivePoses._checked(pos, quat)
+        except ValueError:
+            self.refused += 1
+            return False
+        self.job.send_pose(pos, quat)
+        self.poses_sent += 1
+        self.controller_poses += 1
         return True
 
     def stop(self) -> None:
@@ -197,6 +219,28 @@ class LiveSession:
         )
 
 
+def xr_running(context) -> bool:
+    """Whether Blender's VR session runs (its controllers then drive the paddle)."""
+    state = getattr(context.window_manager, "xr_session_state", None)
+    try:
+        return state is not None and bool(bpy.types.XrSessionState.is_running(context))
+    except (AttributeError, RuntimeError, TypeError):
+        return False
+
+
+def read_controller(context, session: LiveSession) -> bool:
+    """Send the playing hand's controller pose where the VR session runs and knows it."""
+    if not xr_running(context):
+        return False
+    state = context.window_manager.xr_session_state
+    index = 1 if session.hand == "right" else 0  # Blender's default VR action map: left hand first
+    location = tuple(state.controller_grip_location_get(context, index))
+    rotation = tuple(state.controller_grip_rotation_get(context, index))
+    if not any(location) or not any(rotation):  # no pose yet (the controller's actions are not set up)
+        return False
+    return session.controller(location, rotation)
+
+
 def _window_region(area):
     return next((r for r in area.regions if r.type == "WINDOW"), None)
 
@@ -229,8 +273,9 @@ class TABLETENNIS_OT_play_live(bpy.types.Operator):
             settings.status = "Cannot play live: " + "; ".join(problems)
             self.report({"ERROR"}, settings.status)
             return {"CANCELLED"}
+        hand = (settings.player_0, settings.player_1)[side].handedness
         self._session = LiveSession(
-            context, live_request(settings, props), ops.recording_path(settings), side
+            context, live_request(settings, props), ops.recording_path(settings), side, hand
         )
         self._session.start()
         wm = context.window_manager
@@ -260,6 +305,8 @@ class TABLETENNIS_OT_play_live(bpy.types.Operator):
             return {"RUNNING_MODAL"}
         if event.type != "TIMER":
             return {"RUNNING_MODAL"} if event.type in ("LEFTMOUSE", "RIGHTMOUSE") else {"PASS_THROUGH"}
+        if not session.ending:
+            read_controller(context, session)
         done = session.tick()
         context.workspace.status_text_set(session.status())
         context.area.tag_redraw()

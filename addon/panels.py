@@ -64,6 +64,7 @@ class TABLETENNIS_PT_players(_Panel, bpy.types.Panel):
                 continue  # a person plays as the object moves: no strategy, no body
             if player.kind == "live":
                 box.label(text="You play this side: Play Live (Simulate & Bake)", icon="HAND")
+                box.prop(player, "handedness")  # the hand whose VR controller plays, where VR runs
                 continue
             box.label(text="Strategy")
             row = box.row(align=True)

@@ -124,7 +124,7 @@ class TTS_PlayerSettings(bpy.types.PropertyGroup):
     )
     handedness: EnumProperty(
         name="Hand",
-        description="The playing hand of a humanoid",
+        description="The playing hand of a humanoid, or of a Person (live) in VR (its controller holds the paddle)",
         items=(("right", "Right", "Right-handed"), ("left", "Left", "Left-handed")),
         default="right",
     )

@@ -92,9 +92,17 @@ def main() -> None:
         "strategy", help="learn a strategy CVAE by iterative behaviour cloning (paper Algorithm 1)"
     )
     st.add_argument("--goal", default="competitive", help="competitive or cooperative")
-    st.add_argument("--opponent", default="random", help="random, human-like, or a strategy bundle path")
+    st.add_argument(
+        "--opponent",
+        default="random",
+        help="random, human-like, person-stand-in (a scripted person), or a strategy bundle path",
+    )
     st.add_argument("--players", default="floating", help="floating (with human limits) or humanoid")
-    st.add_argument("--iterations", type=int, default=5, help="fits after the random-action iteration")
+    st.add_argument(
+        "--iterations", type=int, default=5, help="fits after the random-action (or --init) iteration"
+    )
+    st.add_argument("--init", default="", help="a strategy bundle to fine-tune: it plays iteration 0 instead of "
+                    "random actions (against a person: --opponent person-stand-in)")  # fmt: skip
     st.add_argument("--points", type=int, default=1500, help="points (or rallies) played per iteration")
     st.add_argument(
         "--credit",
@@ -114,6 +122,18 @@ def main() -> None:
     sr.add_argument("--jobs", type=int, default=2)
     sr.add_argument("--seed", type=int, default=0)
     sr.add_argument("--out", default="runs/strategy_rl")
+    ep = sub.add_parser(
+        "evaluate-person", help="Table 5: policies against the scripted person -> docs/results/person.md"
+    )
+    ep.add_argument("--policy", action="append", default=[], metavar="NAME=STRATEGY",
+                    help="a row (repeatable): initial, competitive, cooperative (bundles or strategy names)")  # fmt: skip
+    ep.add_argument(
+        "--run", action="append", default=[], metavar="NAME=COMMAND", help="a fine-tuning run to name"
+    )
+    ep.add_argument("--points", type=int, default=1000, help="match points per row")
+    ep.add_argument("--rallies", type=int, default=300, help="cooperative rallies per row")
+    ep.add_argument("--jobs", type=int, default=2)
+    ep.add_argument("--out", default="docs/results")
     es = sub.add_parser(
         "evaluate-strategy", help="strategy tables and figures -> docs/results/strategy.md and strategy.json"
     )
@@ -181,7 +201,7 @@ def main() -> None:
 
         config = IbcConfig(goal=args.goal, opponent=args.opponent, players=args.players,
                            iterations=args.iterations, points=args.points, jobs=args.jobs, seed=args.seed,
-                           credit=args.credit)  # fmt: skip
+                           credit=args.credit, init=args.init)  # fmt: skip
         print(json.dumps(run(config, Path(args.out))))
     elif args.command == "strategy-rl":
         from training.strategy.rl import PpoConfig
@@ -192,6 +212,16 @@ def main() -> None:
         config = PpoConfig(goal=args.goal, opponent=args.opponent, players=args.players, iterations=args.iterations,
                            points=args.points, jobs=args.jobs, seed=args.seed)  # fmt: skip
         print(json.dumps(run_rl(config, Path(args.out))))
+    elif args.command == "evaluate-person":
+        from training.strategy.evaluate import parse_pairs
+        from training.strategy.person import evaluate_person
+
+        policies = parse_pairs(args.policy, "--policy")
+        if not policies:
+            raise SystemExit("error: give at least one --policy NAME=STRATEGY")
+        report = evaluate_person(policies, args.points, args.rallies, Path(args.out), jobs=args.jobs,
+                                 runs=parse_pairs(args.run, "--run"))  # fmt: skip
+        print(json.dumps(report["rows"]))
     elif args.command == "evaluate-strategy":
         from training.strategy.evaluate import default_rows, evaluate, parse_pairs
 

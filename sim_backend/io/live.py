@@ -15,7 +15,8 @@ import time
 from collections.abc import Callable
 
 from sim_backend.io.poses import CEILING_M, PoseError
-from sim_backend.world.dimensions import FLOOR, TABLE
+from sim_backend.world import quat as Q
+from sim_backend.world.dimensions import FLOOR, PADDLE, TABLE
 
 Vec = tuple[float, float, float]
 Quat = tuple[float, float, float, float]
@@ -70,6 +71,27 @@ def pose_on_plane(origin: Vec, direction: Vec, side: int, depth_m: float = LIVE_
     half_y = FLOOR.width_m / 2 - 0.05
     pos = (x_plane, min(max(y, -half_y), half_y), min(max(z, 0.05), CEILING_M - 0.05))
     return pos, facing_quat(side, tilt_rad, yaw_rad)
+
+
+# A VR controller held as a shakehand paddle: from the palm's centre (OpenXR's grip pose) to the blade's
+# centre along the handle: half the handle and the blade's radius.
+GRIP_TO_BLADE_M = PADDLE.handle_length_m / 2 + PADDLE.blade_radius_m
+# The paddle frame's axes (handle to tip, side, forehand face) in the grip frame of each hand. OpenXR's grip
+# space: -Z along the closed hand's tube from the little finger to the thumb (where the blade sticks out), +X
+# normal to the palm, into it for the right hand and away from it for the left; a shakehand grip's forehand
+# face is on the palm's side.
+_GRIP_TO_PADDLE = {
+    "right": Q.from_matrix_columns((0.0, 0.0, -1.0), (0.0, -1.0, 0.0), (-1.0, 0.0, 0.0)),
+    "left": Q.from_matrix_columns((0.0, 0.0, -1.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0)),
+}
+
+
+def controller_paddle(location: Vec, rotation: Quat, hand: str = "right") -> tuple[Vec, Quat]:
+    """The paddle's pose held in a VR controller whose grip pose (world; Blender's
+    `XrSessionState.controller_grip_location_get` / `..._rotation_get`) is `location`, `rotation` (w, x, y, z)."""
+    q = Q.mul(tuple(float(c) for c in rotation), _GRIP_TO_PADDLE[hand])
+    tip = Q.rotate(q, (GRIP_TO_BLADE_M, 0.0, 0.0))
+    return (float(location[0]) + tip[0], float(location[1]) + tip[1], float(location[2]) + tip[2]), q
 
 
 class LivePoses:

@@ -12,7 +12,14 @@ import math
 import numpy as np
 import pytest
 
-from sim_backend.io.live import LIVE_DEPTH_M, LivePoses, facing_quat, pose_on_plane, start_pose
+from sim_backend.io.live import (
+    LIVE_DEPTH_M,
+    LivePoses,
+    controller_paddle,
+    facing_quat,
+    pose_on_plane,
+    start_pose,
+)
 from sim_backend.io.poses import PoseError
 from sim_backend.io.recording import load_recording
 from sim_backend.match.live import LiveMatch, live_person
@@ -53,6 +60,26 @@ def test_the_mouse_ray_meets_the_plane_behind_the_end_line():
     pose = pose_on_plane((4.0, 0.0, 1.0), (-1.0, 0.0, -2.0), 1, depth_m=LIVE_DEPTH_M)
     assert pose[0][0] == pytest.approx(TABLE.half_length_m + LIVE_DEPTH_M)
     assert pose[0][2] == pytest.approx(0.05)
+
+
+def test_a_vr_controller_holds_the_paddle_as_a_shakehand_grip():
+    """OpenXR's grip space: -Z from the little finger to the thumb (the blade's way), +X into the right palm
+    (out of the left): the forehand face on the palm's side, the blade's centre 0.126 m beyond the palm."""
+    reach = 0.05 + 0.076  # half the 10 cm handle and the blade's radius
+    pos, q = controller_paddle((1.0, 2.0, 1.0), (1.0, 0.0, 0.0, 0.0), "right")
+    np.testing.assert_allclose(rotate(q, (1.0, 0.0, 0.0)), [0.0, 0.0, -1.0], atol=1e-12)  # handle to tip
+    np.testing.assert_allclose(_face(q), [-1.0, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(pos, [1.0, 2.0, 1.0 - reach], atol=1e-12)
+    _, q = controller_paddle((1.0, 2.0, 1.0), (1.0, 0.0, 0.0, 0.0), "left")
+    np.testing.assert_allclose(_face(q), [1.0, 0.0, 0.0], atol=1e-12)
+    # The controller turned 90 degrees about the vertical: its +X (into the right palm) is world +Y, so the
+    # forehand faces -Y; tilted 90 degrees about world x instead, the blade points along +Y.
+    c = math.cos(math.pi / 4)
+    _, q = controller_paddle((0.0, 0.0, 1.0), (c, 0.0, 0.0, c), "right")
+    np.testing.assert_allclose(_face(q), [0.0, -1.0, 0.0], atol=1e-12)
+    pos, q = controller_paddle((0.0, 0.0, 1.0), (c, c, 0.0, 0.0), "right")
+    np.testing.assert_allclose(rotate(q, (1.0, 0.0, 0.0)), [0.0, 1.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(pos, [0.0, reach, 1.0], atol=1e-12)
 
 
 def test_live_poses_hold_the_simulation_to_the_clock_and_refuse_bad_poses():

@@ -50,6 +50,8 @@ def test_labels_from_a_points_events() -> None:
     assert [p["won"] for p in comp.points] == [False, True]
     # Legal returns after the serve: point 0: 1, 0 (then the out ball is not one): 3; point 1: 1.
     assert [p["returns"] for p in comp.points] == [3, 1]
+    # The opponent's (player 1's) among them: point 0 its one at 0.7 and the one at 1.7; point 1 none.
+    assert [p["opponent_returns"] for p in comp.points] == [2, 0]
     coop = label(events, decisions, side=0, cooperative=True)
     # Cooperative: a shot the opponent returned (point 0's first) is kept; the out ball and the miss not.
     assert coop.good.tolist() == [True, False, False]
@@ -110,6 +112,34 @@ def test_iterative_behaviour_cloning_keeps_each_iteration_and_resumes(tmp_path) 
     assert json.loads((tmp_path / "state.json").read_text())["done"] == 1
     with pytest.raises(SystemExit, match="other settings"):
         run(IbcConfig(iterations=2, points=6, jobs=1, points_per_game=6, cvae_steps=100), tmp_path)
+
+
+def test_fine_tuning_a_bundle_against_the_person_stand_in(tmp_path) -> None:
+    """Iteration 0 is played by the bundle (not random actions) against the scripted person, whose spec is a
+    floating paddle with a club player's limits and the human-like strategy whoever the agent is."""
+    from training.strategy.collect import STAND_IN, _spec
+    from training.strategy.person import evaluate_person
+
+    assert _spec("humanoid", STAND_IN) == _spec("floating", "human-like")
+    assert _spec("floating", "human-like").limits == "human"
+    first = tmp_path / "first"
+    run(IbcConfig(iterations=1, points=6, jobs=1, points_per_game=6, cvae_steps=100), first)
+    bundle = str(first / "iter_01" / "strategy.npz")
+    config = IbcConfig(iterations=0, points=6, jobs=1, points_per_game=6, cvae_steps=100, init=bundle,
+                       opponent=STAND_IN, goal="cooperative")  # fmt: skip
+    out = run(config, tmp_path / "tuned")
+    (row,) = out["iterations"]
+    assert row["learner"] == bundle and row["opponent_returns"] >= 0.0
+    assert (tmp_path / "tuned" / "iter_00" / "strategy.npz").exists()
+    with pytest.raises(SystemExit, match="not a strategy bundle"):
+        IbcConfig(iterations=0, init=str(tmp_path / "missing.npz")).check()
+    with pytest.raises(SystemExit, match="--iterations must be positive"):
+        IbcConfig(iterations=0).check()
+    report = evaluate_person({"initial": bundle}, 4, 2, tmp_path / "results", jobs=1, runs={"x": "cmd"})
+    (r,) = report["rows"]
+    assert r["points"] >= 4 and r["rallies"] >= 2 and 0.0 <= r["win_rate"] <= 1.0
+    text = (tmp_path / "results" / "person.md").read_text()
+    assert "| initial |" in text and "0.64, 4.04" in text and "`cmd`" in text
 
 
 def test_the_rl_baselines_bundle_plays_its_torch_policy(tmp_path) -> None:

@@ -24,6 +24,11 @@ from sim_backend.strategy.observation import OBS_DIM, target_to_own, target_to_w
 from sim_backend.strategy.registry import build_strategy
 
 EXPLORE = "explore"  # iteration 0: uniform skill, uniform target over the whole far half
+# The scripted stand-in for a person (issue 17, Table 5; docs/results/person.md): the analytic planner's
+# floating paddle with a club player's limits (its reaction time 0.24 s, reach 0.8 m, footwork and racket
+# speed: sim_backend/players/limits.py, sources there) and its aim noise (face 0.03 rad, speed 2 %), choosing
+# its shots as people do (the human-like strategy, from match statistics: sim_backend/strategy/human_like.py).
+STAND_IN = "person-stand-in"
 EXPLORE_X = (0.05, 1.35)
 EXPLORE_Y = 0.74
 
@@ -115,6 +120,8 @@ class GameResult:
 
 
 def _spec(players: str, strategy: str) -> PlayerSpec:
+    if strategy == STAND_IN:  # a person's stand-in is a floating paddle whoever the agent is
+        return PlayerSpec(kind="floating", strategy="human-like", limits="human")
     if players == "floating":
         return PlayerSpec(kind="floating", strategy=strategy, limits="human")
     return PlayerSpec(kind="humanoid", controller="wbc", strategy=strategy)
@@ -178,7 +185,7 @@ def label(events: list[dict], decisions: list[Decision], side: int, cooperative:
         # Legal returns after the serve: a hit whose ball next bounced on the far side before another hit.
         hit_idx = [i for i, e in enumerate(evs) if e["kind"] == "hit"]
         serve_hit = hit_idx[0] if hit_idx and evs[0]["kind"] == "serve" else None
-        returns = 0
+        returns = opponent_returns = 0
         learner_hits = []  # (event index, where it bounced on the far side or None), serve left out
         for i in hit_idx:
             e = evs[i]
@@ -190,14 +197,15 @@ def label(events: list[dict], decisions: list[Decision], side: int, cooperative:
             if i == serve_hit:
                 continue
             returns += int(on_far)
+            opponent_returns += int(on_far and e["player"] != side)
             if e["player"] == side:
                 learner_hits.append((i, nxt["pos"] if on_far else None))
         if end["kind"] == "point":
             won = end["winner"] == side
         else:
             won = None
-        summary.append({"won": won, "returns": returns, "reason": end.get("reason", end["kind"]),
-                        "hits": len(hits)})  # fmt: skip
+        summary.append({"won": won, "returns": returns, "opponent_returns": opponent_returns,
+                        "reason": end.get("reason", end["kind"]), "hits": len(hits)})  # fmt: skip
         if end["kind"] != "point" and not cooperative:
             continue  # a let or a voided point teaches nothing about winning
         mine = by_point.get(k, [])
@@ -272,6 +280,8 @@ def summarize(results: list[GameResult], cooperative: bool) -> dict:
         "win_rate": win_rate,
         "win_rate_se": math.sqrt(win_rate * (1 - win_rate) / n) if n else math.nan,
         "rally_rounds": rounds,
+        # The opponent's legal returns per point (rally): a person's "average hits" in Table 5.
+        "opponent_returns": float(np.mean([p["opponent_returns"] for p in points])) if points else math.nan,
         "shots": int(sum(len(r.skills) for r in results)),
         "kept": int(sum(int(r.good.sum()) for r in results)),
     }

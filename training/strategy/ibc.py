@@ -43,14 +43,19 @@ class IbcConfig:
     points_per_game: int = 40
     max_rally_s: float = 60.0
     cvae_steps: int = CvaeConfig.steps
+    # A strategy bundle that plays iteration 0 instead of random actions: fine-tuning it (issue 17 item 4:
+    # from play against a person, `--opponent person-stand-in`).
+    init: str = ""
 
     def check(self) -> None:
         if self.goal not in GOALS:
             raise SystemExit(f"error: --goal must be one of {', '.join(GOALS)}, got {self.goal!r}")
         if self.players not in ("floating", "humanoid"):
             raise SystemExit(f"error: --players must be floating or humanoid, got {self.players!r}")
-        if self.iterations < 1 or self.points < 1:
-            raise SystemExit("error: --iterations and --points must be positive")
+        if self.iterations < 0 or self.points < 1 or (self.iterations == 0 and not self.init):
+            raise SystemExit("error: --iterations must be positive (0 with --init) and --points positive")
+        if self.init and not Path(self.init).is_file():
+            raise SystemExit(f"error: --init {self.init!r} is not a strategy bundle file")
 
 
 def _save_iteration(folder: Path, results: list[GameResult], summary: dict) -> None:
@@ -92,13 +97,14 @@ def run(config: IbcConfig, out: Path) -> dict:
     for it in range(saved["done"] + 1, config.iterations + 1):
         t0 = time.time()
         folder = out / f"iter_{it:02d}"
-        learner = EXPLORE if it == 0 else str(out / f"iter_{it - 1:02d}" / "strategy.npz")
+        learner = (config.init or EXPLORE) if it == 0 else str(out / f"iter_{it - 1:02d}" / "strategy.npz")
         matchup = Matchup(learner, config.opponent, config.goal, config.players, config.temperature,
                           config.points_per_game, config.max_rally_s)  # fmt: skip
         results, seeds = play_points(
             matchup, config.points, config.seed * 1_000_003 + it * 10_007, config.jobs
         )
-        summary = summarize(results, cooperative) | {"iteration": it, "learner": "random actions" if it == 0
+        first = config.init or "random actions"
+        summary = summarize(results, cooperative) | {"iteration": it, "learner": first if it == 0
                                                       else f"iter_{it - 1:02d}", "games": len(seeds)}  # fmt: skip
         _save_iteration(folder, results, summary)
         # Demonstrations: this iteration's kept shots and those of the `window - 1` before.
