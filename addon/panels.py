@@ -144,6 +144,11 @@ class TABLETENNIS_PT_shots(_Panel, bpy.types.Panel):
             box = layout.box()
             box.alert = True
             box.label(text=line, icon="ERROR")
+        if settings.shots and 0 <= settings.active_shot < len(settings.shots):
+            active = settings.shots[settings.active_shot]
+            row = layout.row(align=True)
+            row.prop(active, "speed")
+            row.prop(active, "arc_m")
         if settings.shots:
             layout.label(text="Drag the target empties on the table; Simulate reads where they are.")
         played = [(i, s) for i, s in enumerate(settings.shots) if s.result]

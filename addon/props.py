@@ -296,6 +296,27 @@ class TTS_Shot(bpy.types.PropertyGroup):
         default=(1.0, 0.3),
         unit="LENGTH",
     )
+    speed: EnumProperty(
+        name="Speed",
+        description="How fast the shot flies: the stroke's own pace, or slow, medium or fast (a floating paddle "
+        "plays a longer or shorter flight of the stroke's range; a whole-body humanoid swings slower or faster)",
+        items=(
+            ("NONE", "Own pace", "The stroke's own: a floating paddle's fastest flight that clears the net"),
+            ("slow", "Slow", "A long, slow flight (a humanoid swings at 0.4-0.55 of the clip's pace)"),
+            ("medium", "Medium", "A middle flight (a humanoid swings at 0.55-0.85 of the clip's pace)"),
+            ("fast", "Fast", "The fastest flight that clears the net (a humanoid at 0.85-1 of the pace)"),
+        ),
+        default="NONE",
+    )
+    arc_m: FloatProperty(
+        name="Arc",
+        description="How high the ball passes the net: at least this much between the ball and the net's top "
+        "(0: the planner's own 5 cm margin; floating paddles)",
+        default=0.0,
+        min=0.0,
+        max=1.0,
+        unit="LENGTH",
+    )
     target_object: PointerProperty(
         name="Target empty",
         description="The empty marking the landing point; drag it on the table (its x, y are what is simulated)",
@@ -610,6 +631,8 @@ def settings_request(settings: TTS_Settings) -> dict:
         "shots": [
             {
                 "skill": s.skill,
+                "speed": "" if s.speed == "NONE" else s.speed,
+                "arc_m": round(s.arc_m, 4),
                 "target": list(shot_target_xy(s)),
                 "player": None if s.player == "ANY" else int(s.player),
             }

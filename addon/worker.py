@@ -48,7 +48,13 @@ def match_settings(request: dict[str, Any]):
         for p in request["players"]
     )
     shots = tuple(
-        Shot(s["skill"], (float(s["target"][0]), float(s["target"][1])), s.get("player"))
+        Shot(
+            s["skill"],
+            (float(s["target"][0]), float(s["target"][1])),
+            s.get("player"),
+            str(s.get("speed", "")),
+            float(s.get("arc_m", 0.0)),
+        )  # fmt: skip
         for s in request.get("shots", [])
     )
     return MatchSettings(

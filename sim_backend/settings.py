@@ -179,7 +179,10 @@ class MatchSettings:
             "seed": self.seed,
             "players": [vars(p) | {"skill_weights": list(p.skill_weights)} for p in self.players],
             "shots": [
-                {"skill": s.skill, "target": list(s.target_xy), "player": s.player} for s in self.shots
+                {"skill": s.skill, "target": list(s.target_xy), "player": s.player}
+                | ({"speed": s.speed} if s.speed else {})
+                | ({"arc_m": s.arc_m} if s.arc_m else {})
+                for s in self.shots
             ],
             "first_server": self.first_server,
             "rate_hz": self.rate_hz,
@@ -193,7 +196,8 @@ class MatchSettings:
 
 
 def load_shots(path: str | Path) -> tuple[Shot, ...]:
-    """Read a shot list: JSON `{"shots": [{"skill": ..., "target": [x, y], "player": 0|1|null}, ...]}`."""
+    """Read a shot list: JSON `{"shots": [{"skill": ..., "target": [x, y], "player": 0|1|null}, ...]}`, each
+    optionally with "speed" (slow, medium, fast) and "arc_m" (metres over the net)."""
     path = Path(path)
     try:
         data = json.loads(path.read_text())
@@ -213,7 +217,11 @@ def load_shots(path: str | Path) -> tuple[Shot, ...]:
             isinstance(target, list) and len(target) == 2 and all(isinstance(v, int | float) for v in target)
         ):
             raise SettingsError(f"shots[{i}].target must be [x, y] in metres, got {target!r}")
-        shot = Shot(str(item["skill"]), (float(target[0]), float(target[1])), item.get("player"))
+        arc = item.get("arc_m", 0.0)
+        if isinstance(arc, bool) or not isinstance(arc, int | float):
+            raise SettingsError(f"shots[{i}].arc_m must be a number of metres, got {arc!r}")
+        shot = Shot(str(item["skill"]), (float(target[0]), float(target[1])), item.get("player"),
+                    str(item.get("speed", "")), float(arc))  # fmt: skip
         _check_shot(shot, f"shots[{i}]")
         shots.append(shot)
     return tuple(shots)

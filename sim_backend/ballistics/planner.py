@@ -149,10 +149,13 @@ class RacketPlanner:
         flight_time_range_s: tuple[float, float] | None = None,
         max_ball_speed_mps: float | None = None,
         max_racket_speed_mps: float | None = None,
+        min_net_clearance_m: float | None = None,
     ) -> ShotPlan | None:
         """Plan a stroke at ball state `at_hit` landing on `target_xy`: the fastest flight that clears the net
-        (and that a racket no faster than `max_racket_speed_mps` plays, when given)."""
+        (by `min_net_clearance_m` when given, else the config's margin; and that a racket no faster than
+        `max_racket_speed_mps` plays, when given)."""
         cfg = self.config
+        clear = cfg.min_net_clearance_m if min_net_clearance_m is None else max(min_net_clearance_m, 0.0)
         target = (target_xy[0], target_xy[1], CONTACT_Z_M)
         lo, hi = flight_time_range_s or cfg.flight_time_range_s
         max_speed = max_ball_speed_mps or cfg.max_ball_speed_mps
@@ -162,10 +165,10 @@ class RacketPlanner:
             v = ballistic_velocity(at_hit.pos, target, t_flight)
             if math.sqrt(v[0] ** 2 + v[1] ** 2 + v[2] ** 2) > max_speed:
                 continue
-            if vacuum_net_clearance(at_hit.pos, v) < cfg.min_net_clearance_m + 0.03:
+            if vacuum_net_clearance(at_hit.pos, v) < clear + 0.03:
                 continue
             plan = self._aim(at_hit, target, t_flight)
-            if plan is None or plan.net_clearance_m < cfg.min_net_clearance_m:
+            if plan is None or plan.net_clearance_m < clear:
                 continue
             if max_racket_speed_mps is not None and _norm(plan.impact.racket_vel) > max_racket_speed_mps:
                 continue

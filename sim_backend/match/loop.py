@@ -212,14 +212,16 @@ def simulate(
         shot = current_shot.get(receiver) or picker.next(receiver, ball)
         current_shot[receiver] = shot
         style = SKILL_STYLES[shot.skill]
+        extra = {"speed": shot.speed, "arc_m": shot.arc_m} if shot.speed or shot.arc_m else {}
         players[receiver].plan_return(
             ball,
             shot.target_xy,
             bounced,
-            style.flight_time_range_s,
+            shot.flight_time_range(style.flight_time_range_s),
             style.max_ball_speed_mps,
             None,
             skill=shot.skill,
+            **extra,
         )
 
     def step_frame() -> None:

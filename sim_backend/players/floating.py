@@ -206,8 +206,10 @@ class FloatingPaddlePlayer:
         flight_time_range_s: tuple[float, float] | None = None,
         max_ball_speed_mps: float | None = None,
         forehand: bool | None = None,
+        min_net_clearance_m: float | None = None,
     ) -> ShotPlan | None:
-        """Plan a return of the incoming `ball` to `target_xy` and take it up; None if no stroke can.
+        """Plan a return of the incoming `ball` to `target_xy` and take it up; None if no stroke can (the ball
+        at least `min_net_clearance_m` over the net, when given: a directed shot's arc).
 
         With limits the body starts toward the ball one reaction time after the ball left the opponent
         (`bounced` False: `ball` is the ball just struck), the contact is the first from the bounce's apex
@@ -235,6 +237,7 @@ class FloatingPaddlePlayer:
             flight_time_range_s,
             max_ball_speed_mps,
             None if limits is None else limits.racket_speed_mps,
+            min_net_clearance_m,
         )
         if plan is None:
             return None

@@ -169,11 +169,16 @@ class HumanoidRuntime:
         return (getattr(choice, "skill", None), None)
 
     def plan_return(
-        self, ball: BallState, target_xy, bounced, flight_time_range_s, max_speed, forehand, skill=None
-    ) -> bool:
-        """Pick and schedule a stroke (False: no controller, or no stroke reaches the ball)."""
+        self, ball: BallState, target_xy, bounced, flight_time_range_s, max_speed, forehand, skill=None,
+        speed: str = "", arc_m: float = 0.0,
+    ) -> bool:  # fmt: skip
+        """Pick and schedule a stroke (False: no controller, or no stroke reaches the ball). A directed shot's
+        `speed` sets the whole-body controller's swing paces (its `speed`); the learned tracker plays its clips
+        at their own pace, and neither aims for an arc."""
         if self.controller is None:
             return False
+        if hasattr(self.controller, "speed"):
+            self.controller.speed = speed
         self._take_up(ball.t_s)
         return self.controller.plan(ball, bounced, target_xy, skill, ball.t_s)
 

@@ -97,7 +97,16 @@ class PersonRuntime:
         return 1
 
     def plan_return(
-        self, ball, target_xy, bounced, flight_time_range_s, max_speed, forehand, skill=None
+        self,
+        ball,
+        target_xy,
+        bounced,
+        flight_time_range_s,
+        max_speed,
+        forehand,
+        skill=None,
+        speed="",
+        arc_m=0.0,
     ) -> bool:
         return False
 

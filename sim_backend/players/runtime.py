@@ -20,6 +20,7 @@ from sim_backend.players.humanoid import BodyGroup, HumanoidRuntime
 from sim_backend.players.limits import LIMIT_PROFILES
 from sim_backend.players.person import PersonRuntime
 from sim_backend.settings import LIVE_POSES, WBC_CONTROLLER, PlayerSpec
+from sim_backend.skill.catalog import SKILL_STYLES
 from sim_backend.world.humanoid import PlayerConfig
 from sim_backend.world.physics import BallPhysics
 
@@ -37,8 +38,9 @@ class PlayerRuntime(Protocol):
     def can_replan(self, t: float) -> bool: ...
     def frames_ahead(self, t: float) -> int: ...
     def plan_return(
-        self, ball: BallState, target_xy, bounced, flight_time_range_s, max_speed, forehand, skill=None
-    ) -> bool: ...
+        self, ball: BallState, target_xy, bounced, flight_time_range_s, max_speed, forehand, skill=None,
+        speed: str = "", arc_m: float = 0.0,
+    ) -> bool: ...  # fmt: skip
     def plan_serve(self, strike: BallState, target_xy: tuple[float, float]) -> bool: ...
     def toss_point(self, t: float, toss_height_m: float) -> tuple[float, float, float] | None: ...
 
@@ -101,9 +103,17 @@ class FloatingRuntime:
         return 2 if segments and t < segments[-1].t1 else 4
 
     def plan_return(
-        self, ball, target_xy, bounced, flight_time_range_s, max_speed, forehand, skill=None
-    ) -> bool:
-        plan = self.player.plan_and_follow(ball, target_xy, bounced, flight_time_range_s, max_speed, forehand)
+        self, ball, target_xy, bounced, flight_time_range_s, max_speed, forehand, skill=None,
+        speed: str = "", arc_m: float = 0.0,
+    ) -> bool:  # fmt: skip
+        plan = self.player.plan_and_follow(ball, target_xy, bounced, flight_time_range_s, max_speed, forehand,
+                                           min_net_clearance_m=arc_m or None)  # fmt: skip
+        if plan is None and flight_time_range_s is not None and speed:
+            # No flight of the slower part clears the net and lands: the stroke's fastest instead.
+            style = SKILL_STYLES.get(skill) if skill else None
+            if style is not None:
+                plan = self.player.plan_and_follow(ball, target_xy, bounced, style.flight_time_range_s, max_speed,
+                                                   forehand, min_net_clearance_m=arc_m or None)  # fmt: skip
         return plan is not None
 
     def toss_point(self, t: float, toss_height_m: float) -> None:

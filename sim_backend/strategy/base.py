@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Protocol
 
 import numpy as np
@@ -17,13 +17,31 @@ class ShotError(ValueError):
     """An invalid shot; the message names the field."""
 
 
+# A directed shot's speed: "" the stroke's own; a floating paddle plays the fastest flight of the stroke's
+# range that clears the net ("fast", the default) or one from the slower part of it ("medium": from 35 %
+# of the range on, "slow": from 70 %); a humanoid on the whole-body controller swings at the paces of
+# SPEED_PACES.
+SPEED_CLASSES = ("", "slow", "medium", "fast")
+SPEED_FLIGHT_FROM = {"medium": 0.35, "slow": 0.7}
+MAX_ARC_M = 1.0
+
+
 @dataclass(frozen=True)
 class Shot:
-    """One directed shot: which player plays it (None: whoever's turn), the skill and the landing target."""
+    """One directed shot: which player plays it (None: whoever's turn), the skill and the landing target; its
+    speed class (SPEED_CLASSES) and arc: the ball at least `arc_m` over the net (0: the planner's own
+    margin; floating players)."""
 
     skill: str
     target_xy: tuple[float, float]
     player: int | None = None
+    speed: str = ""
+    arc_m: float = 0.0
+
+    def flight_time_range(self, range_s: tuple[float, float]) -> tuple[float, float]:
+        """The part of a stroke's flight-time range its speed class plays."""
+        lo, hi = range_s
+        return (lo + SPEED_FLIGHT_FROM.get(self.speed, 0.0) * (hi - lo), hi)
 
     def problem(self, where: str) -> str | None:
         """What is wrong with this shot (the message names `where`'s field), or None."""
@@ -33,6 +51,14 @@ class Shot:
             return f"{where}.skill: {e}"
         if self.player not in (None, 0, 1):
             return f"{where}.player must be 0, 1 or null, got {self.player!r}"
+        if self.speed not in SPEED_CLASSES:
+            return f"{where}.speed: unknown speed {self.speed!r}; known: slow, medium, fast (or none)"
+        if not (
+            isinstance(self.arc_m, int | float)
+            and math.isfinite(self.arc_m)
+            and 0.0 <= self.arc_m <= MAX_ARC_M
+        ):
+            return f"{where}.arc_m must be between 0 and {MAX_ARC_M} m over the net, got {self.arc_m!r}"
         x, y = self.target_xy
         if not (math.isfinite(x) and math.isfinite(y)):
             return f"{where}.target must be finite, got {list(self.target_xy)}"
@@ -97,7 +123,7 @@ class ShotListQueue:
                     target = (-target[0], -target[1])  # "whoever's turn": mirror onto the opponent's half
                 del self.queue[i]
                 self.unplayed[player] = (place, shot)
-                return Shot(shot.skill, target, player)
+                return replace(shot, target_xy=target, player=player)
         return None
 
     def handed(self, player: int) -> int | None:

@@ -94,6 +94,7 @@ class WholeBodyPlayer:
         self.last_sample: TrackSample | None = None
         self.last: StepLog | None = None
         self.events: list[str] = []
+        self.speed = ""  # the directed shot's speed class (sim_backend.strategy.base.SPEED_CLASSES)
         self.serve_plan = None
         self._data: mujoco.MjData | None = None
         self._t = 0.0  # the time of the last reset or step
@@ -275,7 +276,11 @@ class WholeBodyPlayer:
         starts = None if normal is not None else self._face_starts(choice.ball_at_contact(), target_xy)
         # `block`: every pace of this stroke was searched already, none lands (see `plan`): pace 1.0 (the
         # fallback if the block fails too), then the block.
-        paces = (1.0,) if normal is not None or block else self.cfg.swing_paces
+        paces = (
+            (1.0,)
+            if normal is not None or block
+            else dict(self.cfg.speed_paces).get(self.speed, self.cfg.swing_paces)
+        )
         for pace, scale in [(p, 1.0) for p in paces] + ([(1.0, self.cfg.block_scale)] if block else []):
             tr = self.track(stroke, pace)
             seg = Segment(tr, choice.t_contact_s - stroke.contact_s / pace, choice.yaw, shift, offset, choice=choice,

@@ -64,6 +64,10 @@ class WbcPlayerConfig:
     # 80-87 deg, the standing strokes' 20-35 deg). Faces are also aimed deeper than a short target
     # (`face_for_stroke`); none turns more than `face_turn_limit_deg`.
     swing_paces: tuple[float, ...] = (1.0, 0.85, 0.7, 0.55, 0.4)
+    # A directed shot's speed class plays only these of the paces (the same rule among them).
+    speed_paces: tuple[tuple[str, tuple[float, ...]], ...] = (
+        ("fast", (1.0, 0.85)), ("medium", (0.85, 0.7, 0.55)), ("slow", (0.55, 0.4))
+    )  # fmt: skip
     # Where no pace lands the ball (a fast topspin ball met rising, measured: no face within 50 deg of
     # an upward swing at any pace keeps it on the table): a block, the paddle path in the contact window
     # shrunk to this much of the clip's about its contact point (the ball's own speed returns it).

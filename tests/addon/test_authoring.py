@@ -33,6 +33,7 @@ def test_shot_targets_are_empties_on_the_table_that_simulate_reads(scene, tmp_pa
         assert abs(shot.target_object.location.z - SURFACE_Z_M) < 1e-6
         assert shot.target_object.lock_location[2]
     first.player, first.skill = "0", "forehand_push"
+    first.speed, first.arc_m = "slow", 0.25
     first.target_object.location.xy = (0.9, -0.4)  # the animator drags it
     s.player_1.strategy = "random"  # player 1's shot is not played
     s.player_0.normal_noise_rad, s.player_0.speed_noise = 0.05, 0.1
@@ -42,7 +43,7 @@ def test_shot_targets_are_empties_on_the_table_that_simulate_reads(scene, tmp_pa
     rec = load(tmp_path / "shots.npz")
     settings = rec.meta["settings"]
     (sent,) = settings["shots"]  # player 1's shot is not sent: it plays at random
-    assert (sent["skill"], sent["player"]) == ("forehand_push", 0)
+    assert (sent["skill"], sent["player"], sent["speed"], sent["arc_m"]) == ("forehand_push", 0, "slow", 0.25)
     assert sent["target"] == pytest.approx([0.9, -0.4], abs=1e-6)
     assert settings["players"][0]["normal_noise_rad"] == pytest.approx(0.05)
     assert settings["players"][0]["speed_noise"] == pytest.approx(0.1)
@@ -159,8 +160,8 @@ def test_every_float_setting_refuses_nan_and_infinity_by_name(scene, tmp_path: P
     bpy.ops.tabletennis.shot_add()
     settings = _float_settings(s)
     # Rate, serve depth and side, toss height, ball size; 7 per player (height, 4 strategy knobs, 2 noises); a
-    # target.
-    assert len(settings) == 5 + 2 * 7 + 1
+    # shot's target and arc.
+    assert len(settings) == 5 + 2 * 7 + 2
     clamped = 0
     for group, owner, prop in settings:
         default = getattr(group, prop.identifier)

@@ -578,3 +578,40 @@ def test_cooperative_humanoids_push_on_the_side_the_ball_comes_to():
     assert len({match.next(0, to_p0).skill for _ in range(40)}) == 5
     listed = MatchSettings(mode="rally", players=humans, shots=(Shot("forehand_drive", (1.0, 0.0), 0),))
     assert Strategies(listed, np.random.default_rng(0)).next(0, to_p0).skill == "forehand_drive"
+
+
+# ---- a directed shot's speed and arc ------------------------------------------------------------------
+
+
+def _first_stroke_flight(shot: Shot) -> tuple[float, float]:
+    """Player 0's first listed stroke: its flight time to the next bounce and the ball's bottom over the
+    net's top where it crosses x = 0 (read off the recording)."""
+    exact = PlayerSpec(normal_noise_rad=0.0, speed_noise=0.0)
+    rec = simulate(MatchSettings(mode="rally", points=1, seed=3, shots=(shot,), players=(exact, exact),
+                                 first_server=1))  # fmt: skip
+    k, hit = next((i, e) for i, e in enumerate(rec.events) if e["kind"] == "hit" and e.get("target"))
+    bounce = next(e for e in rec.events[k + 1 :] if e["kind"] == "bounce")
+    assert bounce["side"] == 1
+    after = (rec.time > hit["t"]) & (rec.time < bounce["t"])
+    x, z = rec.ball_pos[after, 0], rec.ball_pos[after, 2]
+    j = int(np.flatnonzero(np.diff(np.sign(x)) != 0)[0])
+    f = x[j] / (x[j] - x[j + 1])
+    bottom = z[j] + f * (z[j + 1] - z[j]) - R
+    return bounce["t"] - hit["t"], bottom - (TABLE_Z + 0.1525)  # the net is 15.25 cm high (ITTF)
+
+
+def test_a_directed_shots_speed_and_arc_shape_its_flight() -> None:
+    """The drive's flight-time range is 0.40-0.95 s: its own pace (the fastest flight that clears the net)
+    flies under 0.7 s; "slow" plays from 70 % of the range (0.785 s) on; an arc of 0.4 m passes the net
+    with the ball's bottom at least 0.4 m over its top (hand arithmetic on the catalogue's range)."""
+    own, own_clear = _first_stroke_flight(Shot("forehand_drive", (1.0, 0.2), 0))
+    slow, _ = _first_stroke_flight(Shot("forehand_drive", (1.0, 0.2), 0, speed="slow"))
+    _, high = _first_stroke_flight(Shot("forehand_drive", (1.0, 0.2), 0, arc_m=0.4))
+    report(
+        f"drive flight {own:.3f} s (own pace, net +{own_clear:.3f} m), {slow:.3f} s (slow); arc 0.4: +{high:.3f} m"
+    )
+    assert own < 0.7 and own_clear < 0.4
+    assert slow >= 0.40 + 0.7 * 0.55 - 0.03
+    assert high >= 0.4 - 0.01
+    assert Shot("forehand_drive", (1.0, 0.2), 0, speed="turbo").problem("shot").startswith("shot.speed")
+    assert "arc_m" in Shot("forehand_drive", (1.0, 0.2), 0, arc_m=-1.0).problem("shot")

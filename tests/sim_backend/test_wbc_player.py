@@ -515,3 +515,21 @@ def test_a_rollout_predicts_the_paddle_at_the_contact_step_and_leaves_the_player
     for a, b in zip(plain, predicted, strict=True):
         assert a["vel"] == b["vel"] and a["pos_error_m"] == b["pos_error_m"]  # the same play, bit for bit
         assert b["predicted_vel"] is not None and np.allclose(b["predicted_vel"], b["vel"], atol=1e-9)
+
+
+def test_a_directed_shots_speed_class_sets_the_swing_paces_tried(library) -> None:
+    """A slow shot swings at 0.55 or 0.4 of the clip's pace, a fast one at 1 or 0.85 (WbcPlayerConfig)."""
+    from sim_backend.ballistics.flight import BallState
+    from sim_backend.ballistics.launcher import BallLauncher, LaunchSpec
+
+    player, d = _ready_player(library)
+    shot = BallLauncher(0, LaunchSpec(), BallPhysics()).sample(np.random.default_rng(0))
+    ball = BallState(0.0, shot.pos, shot.vel, shot.spin)
+    paces = {}
+    for speed in ("slow", "fast"):
+        player.reset(0.0, d)
+        player.speed = speed
+        assert player.plan(ball, False, (0.8, 0.0), None, 0.0, d)
+        track = player.segment.track
+        paces[speed] = next(pace for (_, pace), tr in player._tracks.items() if tr is track)
+    assert paces["slow"] in (0.55, 0.4) and paces["fast"] in (1.0, 0.85), paces
