@@ -169,11 +169,11 @@ class LiveSession:
 
     def controller(self, location, rotation) -> bool:
         """A VR controller's grip pose (world): the paddle held in it follows; False where it is outside the arena."""
-        from sim_backend.io.live import LivePoses, controller_paddle
+        from sim_backend.io.live import checked_pose, controller_paddle
 
         pos, quat = controller_paddle(tuple(location), tuple(rotation), self.hand)
         try:
-            LivePoses._checked(pos, quat)
+            checked_pose(pos, quat)
         except ValueError:
             self.refused += 1
             return False

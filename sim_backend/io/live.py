@@ -94,36 +94,37 @@ def controller_paddle(location: Vec, rotation: Quat, hand: str = "right") -> tup
     return (float(location[0]) + tip[0], float(location[1]) + tip[1], float(location[2]) + tip[2]), q
 
 
+def checked_pose(pos, quat) -> tuple[Vec, Quat]:
+    """A live pose as numbers: finite, inside the arena, the quaternion normalised (PoseError names what is wrong)."""
+    values = [float(v) for v in (*pos, *quat)]
+    if len(values) != 7 or not all(math.isfinite(v) for v in values):
+        raise PoseError(
+            f"a live pose needs 3 finite coordinates and a finite quaternion, got {pos!r} {quat!r}"
+        )
+    x, y, z, *q = values
+    if not (abs(x) <= FLOOR.length_m / 2 and abs(y) <= FLOOR.width_m / 2 and 0.0 <= z <= CEILING_M):
+        raise PoseError(f"a live pose at ({x:g}, {y:g}, {z:g}) m is outside the arena")
+    norm = math.sqrt(sum(c * c for c in q))
+    if norm < 1e-6:
+        raise PoseError("a live pose's quaternion is zero")
+    return (x, y, z), tuple(c / norm for c in q)
+
+
 class LivePoses:
     """The latest pose a person gave (`put`), as a pose source of the person player (`at`), paced to `clock`."""
 
     def __init__(self, pos: Vec, quat: Quat, clock: Callable[[], float] = time.monotonic,
                  sleep: Callable[[float], None] = time.sleep) -> None:  # fmt: skip
         self._lock = threading.Lock()
-        self._pose = self._checked(pos, quat)
+        self._pose = checked_pose(pos, quat)
         self.clock = clock
         self.sleep = sleep
         self._t0: float | None = None  # the wall clock at simulated time 0
         self.poses_put = 0
 
-    @staticmethod
-    def _checked(pos, quat) -> tuple[Vec, Quat]:
-        values = [float(v) for v in (*pos, *quat)]
-        if len(values) != 7 or not all(math.isfinite(v) for v in values):
-            raise PoseError(
-                f"a live pose needs 3 finite coordinates and a finite quaternion, got {pos!r} {quat!r}"
-            )
-        x, y, z, *q = values
-        if not (abs(x) <= FLOOR.length_m / 2 and abs(y) <= FLOOR.width_m / 2 and 0.0 <= z <= CEILING_M):
-            raise PoseError(f"a live pose at ({x:g}, {y:g}, {z:g}) m is outside the arena")
-        norm = math.sqrt(sum(c * c for c in q))
-        if norm < 1e-6:
-            raise PoseError("a live pose's quaternion is zero")
-        return (x, y, z), tuple(c / norm for c in q)
-
     def put(self, pos: Vec, quat: Quat) -> None:
         """The person's paddle is here now (world frame; the blade's forehand face along local +z)."""
-        pose = self._checked(pos, quat)
+        pose = checked_pose(pos, quat)
         with self._lock:
             self._pose = pose
             self.poses_put += 1
