@@ -308,6 +308,14 @@ class TTS_Shot(bpy.types.PropertyGroup):
         ),
         default="NONE",
     )
+    hit: IntProperty(
+        name="Hit",
+        description="The rally's hit this shot is played at (2: the return of serve, 3: the server's next "
+        "stroke...; the serve is 1); 0: the player's next stroke, in the list's order",
+        default=0,
+        min=0,
+        max=200,
+    )
     arc_m: FloatProperty(
         name="Arc",
         description="How high the ball passes the net: at least this much between the ball and the net's top "
@@ -633,6 +641,7 @@ def settings_request(settings: TTS_Settings) -> dict:
                 "skill": s.skill,
                 "speed": "" if s.speed == "NONE" else s.speed,
                 "arc_m": round(s.arc_m, 4),
+                "hit": s.hit or None,
                 "target": list(shot_target_xy(s)),
                 "player": None if s.player == "ANY" else int(s.player),
             }

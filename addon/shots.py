@@ -67,6 +67,8 @@ def shot_problem(shot: props.TTS_Shot) -> str | None:
     if shot.player != "ANY" and (x < 0) == (shot.player == "0"):
         aim = "positive" if shot.player == "0" else "negative"
         return f"{where} is on player {shot.player}'s own half: player {shot.player} aims at {aim} x"
+    if shot.hit == 1:
+        return "hit 1 is the serve, which the shot list does not direct: 2 is the return of serve (0: the next stroke)"
     return None
 
 

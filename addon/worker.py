@@ -54,7 +54,8 @@ def match_settings(request: dict[str, Any]):
             s.get("player"),
             str(s.get("speed", "")),
             float(s.get("arc_m", 0.0)),
-        )  # fmt: skip
+            s.get("hit"),
+        )
         for s in request.get("shots", [])
     )
     return MatchSettings(

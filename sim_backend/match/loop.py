@@ -81,14 +81,15 @@ class Strategies:
             for i, spec in enumerate(settings.players)
         ]
 
-    def next(self, player: int, ball: BallState | None = None) -> Shot:
-        """The shot `player` plays at `ball` (the ball as it comes, for choosing a skill by its side)."""
+    def next(self, player: int, ball: BallState | None = None, hit: int | None = None) -> Shot:
+        """The shot `player` plays at `ball` (the ball as it comes, for choosing a skill by its side) as the
+        rally's hit number `hit`."""
         spec = self.players[player]
         t = ball.t_s if ball is not None else 0.0
         obs = None
         if self.runtimes is not None:
             obs = observe(player, self.runtimes[player].state(t), self.runtimes[1 - player].state(t), ball)
-        situation = Situation(player, ball, spec.kind, spec.handedness, self.cooperative, obs)
+        situation = Situation(player, ball, spec.kind, spec.handedness, self.cooperative, obs, hit)
         return self.by_player[player].next_shot(situation)
 
     def played(self, player: int) -> None:
@@ -209,7 +210,9 @@ def simulate(
     def plan_for(receiver: int, ball: BallState, bounced: bool) -> None:
         if not chooses[receiver]:
             return
-        shot = current_shot.get(receiver) or picker.next(receiver, ball)
+        # The hit this stroke will be: one more than the point's hits so far (the serve's included).
+        hit = 1 + sum(e["kind"] == "hit" for e in referee.events[point_events[0] :])
+        shot = current_shot.get(receiver) or picker.next(receiver, ball, hit)
         current_shot[receiver] = shot
         style = SKILL_STYLES[shot.skill]
         extra = {"speed": shot.speed, "arc_m": shot.arc_m} if shot.speed or shot.arc_m else {}
@@ -305,6 +308,7 @@ def simulate(
                 referee.left_play(t, pos[0])
 
     stopped = False
+    point_events = [0]  # where the point in play's events start in the referee's
 
     def ended() -> bool:
         """Whether the caller has stopped the match (the point in play is then voided)."""
@@ -349,6 +353,7 @@ def simulate(
         world.set_ball([0], toss_pos, (0, 0, 0))
         toss_speed = math.sqrt(2.0 * GRAVITY_MPS2 * settings.toss_height_m)
         world.set_ball([0], toss_pos, (0, 0, toss_speed))
+        point_events[0] = len(referee.events)
         referee.serve(t)
         _plan_serve(
             players[server],

@@ -30,13 +30,15 @@ MAX_ARC_M = 1.0
 class Shot:
     """One directed shot: which player plays it (None: whoever's turn), the skill and the landing target; its
     speed class (SPEED_CLASSES) and arc: the ball at least `arc_m` over the net (0: the planner's own
-    margin; floating players)."""
+    margin; floating players); `hit`: the rally's hit it is played at (the serve is hit 1, so 2 is the
+    return of serve; None: the player's next stroke, in the list's order)."""
 
     skill: str
     target_xy: tuple[float, float]
     player: int | None = None
     speed: str = ""
     arc_m: float = 0.0
+    hit: int | None = None
 
     def flight_time_range(self, range_s: tuple[float, float]) -> tuple[float, float]:
         """The part of a stroke's flight-time range its speed class plays."""
@@ -51,6 +53,10 @@ class Shot:
             return f"{where}.skill: {e}"
         if self.player not in (None, 0, 1):
             return f"{where}.player must be 0, 1 or null, got {self.player!r}"
+        if self.hit is not None and (
+            isinstance(self.hit, bool) or not isinstance(self.hit, int) or self.hit < 2
+        ):
+            return f"{where}.hit must be a rally's hit number from 2 (the return of serve; the serve is 1), got {self.hit!r}"
         if self.speed not in SPEED_CLASSES:
             return f"{where}.speed: unknown speed {self.speed!r}; known: slow, medium, fast (or none)"
         if not (
@@ -85,6 +91,7 @@ class Situation:
     handedness: str
     cooperative: bool
     observation: np.ndarray | None = None
+    hit: int | None = None  # the rally's hit this shot will be (the serve is 1; None: not counted)
 
 
 class Strategy(Protocol):
@@ -114,9 +121,13 @@ class ShotListQueue:
         self.queue = list(enumerate(shots))  # (place in the list, shot) not yet played
         self.unplayed: dict[int, tuple[int, Shot]] = {}  # handed out, not yet struck, by player
 
-    def take(self, player: int) -> Shot | None:
-        """The next listed shot for `player`, its target on the opponent's half; None when none is left."""
+    def take(self, player: int, hit: int | None = None) -> Shot | None:
+        """The next listed shot for `player` at the rally's hit number `hit`, its target on the opponent's half
+        (None when none is left): the first in the list's order that is this player's (or whoever's) and has no
+        hit number or this one; a shot numbered for another hit waits for it."""
         for i, (place, shot) in enumerate(self.queue):
+            if shot.hit is not None and shot.hit != hit:
+                continue
             if shot.player in (None, player):
                 target = shot.target_xy
                 if shot.player is None and (target[0] < 0) == (player == 0):

@@ -15,7 +15,7 @@ class ShotListPlay:
         self.fallback = RandomPlay(player, context)
 
     def next_shot(self, situation: Situation) -> Shot:
-        listed = self.shots.take(situation.player)
+        listed = self.shots.take(situation.player, situation.hit)
         return listed if listed is not None else self.fallback.next_shot(situation)
 
     def played(self) -> None:

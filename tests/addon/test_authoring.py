@@ -94,6 +94,26 @@ def test_bad_targets_are_reported_and_nothing_is_touched(scene, tmp_path: Path, 
     assert not (tmp_path / "never.npz").exists()
 
 
+def test_a_shot_for_the_serve_is_refused_and_a_numbered_one_is_sent(scene, tmp_path: Path) -> None:
+    import sys
+
+    props = next(m for name, m in sys.modules.items() if name.endswith(".addon.props"))
+    s = scene.tabletennis
+    s.recording_path = str(tmp_path / "never.npz")
+    bpy.ops.tabletennis.shot_add()
+    shot = s.shots[0]
+    shot.player = "0"
+    shot.target_object.location.xy = (0.9, 0.2)
+    shot.hit = 1
+    with pytest.raises(RuntimeError, match=re.escape("Shot 1: hit 1 is the serve")):
+        bpy.ops.tabletennis.simulate()
+    assert not (tmp_path / "never.npz").exists()
+    shot.hit = 4
+    assert props.settings_request(s)["shots"][0]["hit"] == 4
+    shot.hit = 0
+    assert props.settings_request(s)["shots"][0]["hit"] is None
+
+
 def test_missing_target_empty_can_be_placed_again(scene) -> None:
     s = scene.tabletennis
     bpy.ops.tabletennis.shot_add()

@@ -615,3 +615,16 @@ def test_a_directed_shots_speed_and_arc_shape_its_flight() -> None:
     assert high >= 0.4 - 0.01
     assert Shot("forehand_drive", (1.0, 0.2), 0, speed="turbo").problem("shot").startswith("shot.speed")
     assert "arc_m" in Shot("forehand_drive", (1.0, 0.2), 0, arc_m=-1.0).problem("shot")
+
+
+def test_a_shot_numbered_for_a_rally_hit_is_played_at_that_hit() -> None:
+    """Player 1 serves (hit 1), player 0 returns (2), player 1 (3), player 0 (4): the listed backhand push for
+    hit 4 is player 0's second stroke of the point, its first (hit 2) is its random fallback's."""
+    exact = PlayerSpec(normal_noise_rad=0.0, speed_noise=0.0)
+    listed = Shot("backhand_push", (0.6, -0.2), 0, hit=4)
+    rec = simulate(MatchSettings(mode="rally", points=1, seed=5, shots=(listed,), players=(exact, exact),
+                                 first_server=1))  # fmt: skip
+    hits = [e for e in rec.events if e["kind"] == "hit"]
+    assert len(hits) >= 4 and [h["player"] for h in hits[:4]] == [1, 0, 1, 0]
+    assert hits[3]["skill"] == "backhand_push" and hits[3]["target"] == [0.6, -0.2] and hits[3]["shot"] == 0
+    assert hits[1]["shot"] is None

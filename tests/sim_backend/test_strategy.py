@@ -48,6 +48,23 @@ def test_the_shot_queue_hands_out_each_shot_once_and_requeues_unstruck_ones_in_o
     assert queue.take(1) is None
 
 
+def test_a_shot_numbered_for_a_rally_hit_waits_for_that_hit() -> None:
+    at_four = Shot("backhand_push", (0.6, -0.2), 0, hit=4)
+    next_one = Shot("forehand_drive", (1.0, 0.3), 0)
+    anyone_at_three = Shot("forehand_push", (0.9, 0.1), None, hit=3)
+    queue = ShotListQueue((at_four, next_one, anyone_at_three))
+    # Hit 2 (player 0 returns the serve): the numbered shot waits, the next unnumbered one is played.
+    assert queue.take(0, 2) == Shot("forehand_drive", (1.0, 0.3), 0)
+    queue.played(0)
+    # Hit 3 is player 1's: the "whoever" shot numbered 3, mirrored onto player 0's half.
+    assert queue.take(1, 3) == Shot("forehand_push", (-0.9, -0.1), 1, hit=3)
+    queue.played(1)
+    assert queue.take(0, 5) is None  # hit 5: nothing numbered 5, nothing unnumbered left
+    assert queue.take(0, 4) == at_four
+    assert Shot("forehand_drive", (1.0, 0.3), 0, hit=1).problem("shot").startswith("shot.hit")
+    assert Shot("forehand_drive", (1.0, 0.3), 0, hit=2).problem("shot") is None
+
+
 @pytest.mark.parametrize("player", [0, 1])
 def test_random_play_aims_inside_the_opponents_half(player: int) -> None:
     strategy = build_strategy("random", player, MatchContext(ShotListQueue(()), np.random.default_rng(3)))
