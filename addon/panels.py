@@ -149,7 +149,9 @@ class TABLETENNIS_PT_shots(_Panel, bpy.types.Panel):
             row = layout.row(align=True)
             row.prop(active, "speed")
             row.prop(active, "arc_m")
-            layout.prop(active, "hit")
+            row = layout.row(align=True)
+            row.prop(active, "spin")
+            row.prop(active, "hit")
         if settings.shots:
             layout.label(text="Drag the target empties on the table; Simulate reads where they are.")
         played = [(i, s) for i, s in enumerate(settings.shots) if s.result]

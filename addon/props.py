@@ -308,6 +308,18 @@ class TTS_Shot(bpy.types.PropertyGroup):
         ),
         default="NONE",
     )
+    spin: EnumProperty(
+        name="Spin",
+        description="The spin the racket brushes onto the ball (floating paddles): the stroke's own, topspin, "
+        "backspin or sidespin",
+        items=(
+            ("NONE", "Own spin", "Whatever the stroke's face and swing give"),
+            ("top", "Topspin", "The racket brushes up the back of the ball: it dips and kicks forward"),
+            ("back", "Backspin", "The racket brushes down under the ball: it floats and checks"),
+            ("side", "Sidespin", "The racket brushes across the ball: it curves"),
+        ),
+        default="NONE",
+    )
     hit: IntProperty(
         name="Hit",
         description="The rally's hit this shot is played at (2: the return of serve, 3: the server's next "
@@ -642,6 +654,7 @@ def settings_request(settings: TTS_Settings) -> dict:
                 "speed": "" if s.speed == "NONE" else s.speed,
                 "arc_m": round(s.arc_m, 4),
                 "hit": s.hit or None,
+                "spin": "" if s.spin == "NONE" else s.spin,
                 "target": list(shot_target_xy(s)),
                 "player": None if s.player == "ANY" else int(s.player),
             }

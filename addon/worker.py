@@ -55,6 +55,7 @@ def match_settings(request: dict[str, Any]):
             str(s.get("speed", "")),
             float(s.get("arc_m", 0.0)),
             s.get("hit"),
+            str(s.get("spin", "")),
         )
         for s in request.get("shots", [])
     )

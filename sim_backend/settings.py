@@ -183,6 +183,7 @@ class MatchSettings:
                 | ({"speed": s.speed} if s.speed else {})
                 | ({"arc_m": s.arc_m} if s.arc_m else {})
                 | ({"hit": s.hit} if s.hit is not None else {})
+                | ({"spin": s.spin} if s.spin else {})
                 for s in self.shots
             ],
             "first_server": self.first_server,
@@ -198,8 +199,8 @@ class MatchSettings:
 
 def load_shots(path: str | Path) -> tuple[Shot, ...]:
     """Read a shot list: JSON `{"shots": [{"skill": ..., "target": [x, y], "player": 0|1|null}, ...]}`, each
-    optionally with "speed" (slow, medium, fast), "arc_m" (metres over the net) and "hit" (the rally's hit
-    it is played at, from 2: the return of serve)."""
+    optionally with "speed" (slow, medium, fast), "arc_m" (metres over the net), "hit" (the rally's hit
+    it is played at, from 2: the return of serve) and "spin" (top, back, side)."""
     path = Path(path)
     try:
         data = json.loads(path.read_text())
@@ -223,7 +224,7 @@ def load_shots(path: str | Path) -> tuple[Shot, ...]:
         if isinstance(arc, bool) or not isinstance(arc, int | float):
             raise SettingsError(f"shots[{i}].arc_m must be a number of metres, got {arc!r}")
         shot = Shot(str(item["skill"]), (float(target[0]), float(target[1])), item.get("player"),
-                    str(item.get("speed", "")), float(arc), item.get("hit"))  # fmt: skip
+                    str(item.get("speed", "")), float(arc), item.get("hit"), str(item.get("spin", "")))  # fmt: skip
         _check_shot(shot, f"shots[{i}]")
         shots.append(shot)
     return tuple(shots)

@@ -22,6 +22,32 @@ from sim_backend.world.physics import BallPhysics
 Vec = tuple[float, float, float]
 
 
+# A directed shot's spin: the racket brushes the ball along its face at this speed, upward (topspin),
+# downward (backspin) or to the left of the ball's flight (sidespin), as well as pushing it along the
+# normal. Friction then spins the ball by at most (1.5 / r) x min(mu x normal impulse, slip / 2.5): about
+# 2.4 m/s of tangential change, 180 rad/s (29 rps), at 6 m/s of brush (a drive's median topspin is 49 rps,
+# FACTS.md "How people play"; thin: no source for the brush speed itself).
+BRUSH_MPS = 6.0
+SPIN_AIM_TOLERANCE_M = 0.1  # a brushed flight whose predicted landing misses by more is not taken
+SPINS = ("", "top", "back", "side")
+
+
+def brush_vector(spin: str, v_out: Vec) -> Vec | None:
+    """The racket's brush (world, m/s) for a spin class and the wanted outgoing velocity (None: no brush)."""
+    if not spin:
+        return None
+    if spin == "top":
+        return (0.0, 0.0, BRUSH_MPS)
+    if spin == "back":
+        return (0.0, 0.0, -BRUSH_MPS)
+    if spin == "side":
+        h = math.hypot(v_out[0], v_out[1])
+        if h < 1e-9:
+            return None
+        return (-v_out[1] / h * BRUSH_MPS, v_out[0] / h * BRUSH_MPS, 0.0)  # z x v: to the flight's left
+    raise ValueError(f"unknown spin {spin!r}; known: top, back, side (or none)")
+
+
 # A humanoid's serve swings are drives and pushes, fast and flat: they clear the net by less.
 SERVE_MIN_NET_CLEARANCE_M = 0.02
 
@@ -150,10 +176,11 @@ class RacketPlanner:
         max_ball_speed_mps: float | None = None,
         max_racket_speed_mps: float | None = None,
         min_net_clearance_m: float | None = None,
+        spin: str = "",
     ) -> ShotPlan | None:
         """Plan a stroke at ball state `at_hit` landing on `target_xy`: the fastest flight that clears the net
         (by `min_net_clearance_m` when given, else the config's margin; and that a racket no faster than
-        `max_racket_speed_mps` plays, when given)."""
+        `max_racket_speed_mps` plays, when given), the racket brushing the ball for `spin` (`brush_vector`)."""
         cfg = self.config
         clear = cfg.min_net_clearance_m if min_net_clearance_m is None else max(min_net_clearance_m, 0.0)
         target = (target_xy[0], target_xy[1], CONTACT_Z_M)
@@ -167,21 +194,27 @@ class RacketPlanner:
                 continue
             if vacuum_net_clearance(at_hit.pos, v) < clear + 0.03:
                 continue
-            plan = self._aim(at_hit, target, t_flight)
+            plan = self._aim(at_hit, target, t_flight, spin)
             if plan is None or plan.net_clearance_m < clear:
                 continue
             if max_racket_speed_mps is not None and _norm(plan.impact.racket_vel) > max_racket_speed_mps:
                 continue
+            if spin and math.dist(plan.predicted_landing_xy, target[0:2]) > SPIN_AIM_TOLERANCE_M:
+                continue  # the brushed ball's flight this fast does not land on target (a flat drive's backspin)
             return plan
+        if spin:  # no brushed flight lands: the stroke without the brush
+            return self.plan_return(at_hit, target_xy, flight_time_range_s, max_ball_speed_mps, max_racket_speed_mps,
+                                    min_net_clearance_m)  # fmt: skip
         return None
 
-    def _aim(self, at_hit: BallState, target: Vec, t_flight: float) -> ShotPlan | None:
+    def _aim(self, at_hit: BallState, target: Vec, t_flight: float, spin: str = "") -> ShotPlan | None:
         """Shoot for the landing point: move the vacuum aim point until the modelled ball lands on target."""
         cfg = self.config
         aim = target
         impact = None
         land = None
-        for _ in range(cfg.aim_iterations):
+        # A brushed ball's spin bends its flight more (Magnus): twice the corrections.
+        for _ in range(cfg.aim_iterations * (2 if spin else 1)):
             v_want = ballistic_velocity(at_hit.pos, aim, t_flight)
             try:
                 impact = solve(
@@ -190,6 +223,7 @@ class RacketPlanner:
                     v_want,
                     self.physics.paddle_restitution,
                     self.physics.paddle_friction,
+                    brush=brush_vector(spin, v_want),
                 )
             except ValueError:
                 return None

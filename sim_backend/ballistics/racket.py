@@ -72,18 +72,25 @@ def mirror_inverse(vel_in: Vec, vel_out: Vec, restitution: float) -> tuple[Vec, 
 
 
 def solve(
-    vel_in: Vec, spin_in: Vec, vel_out: Vec, restitution: float, friction: float, iterations: int = 30
-) -> Impact:
+    vel_in: Vec, spin_in: Vec, vel_out: Vec, restitution: float, friction: float, iterations: int = 30,
+    brush: Vec | None = None,
+) -> Impact:  # fmt: skip
     """Racket normal and velocity (along the normal) whose impact gives `vel_out` despite friction.
 
     A rolling impact keeps only ~3/5 of a tangential aim correction, so the error shrinks by ~0.4 per
     iteration there: 8 iterations left up to 8 mm/s with heavy spin; 30 reach the 1e-4 m/s tolerance.
+    `brush` (world, m/s): the racket also moves along its face by this vector's part in the face's plane
+    (brushing the ball: spin), the normal and normal speed solved for `vel_out` with it.
     """
     aim = vel_out
     best: Impact | None = None
     for _ in range(iterations):
         n, s = mirror_inverse(vel_in, aim, restitution)
-        best = hit(vel_in, spin_in, n, (s * n[0], s * n[1], s * n[2]), restitution, friction)
+        v_r = (s * n[0], s * n[1], s * n[2])
+        if brush is not None:
+            bn = _dot(brush, n)
+            v_r = tuple(v_r[i] + brush[i] - bn * n[i] for i in range(3))
+        best = hit(vel_in, spin_in, n, v_r, restitution, friction)
         err = tuple(vel_out[i] - best.vel_out[i] for i in range(3))
         if _norm(err) < 1e-4:
             break

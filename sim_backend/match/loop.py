@@ -215,7 +215,11 @@ def simulate(
         shot = current_shot.get(receiver) or picker.next(receiver, ball, hit)
         current_shot[receiver] = shot
         style = SKILL_STYLES[shot.skill]
-        extra = {"speed": shot.speed, "arc_m": shot.arc_m} if shot.speed or shot.arc_m else {}
+        extra = (
+            {"speed": shot.speed, "arc_m": shot.arc_m, "spin": shot.spin}
+            if shot.speed or shot.arc_m or shot.spin
+            else {}
+        )
         players[receiver].plan_return(
             ball,
             shot.target_xy,

@@ -196,7 +196,14 @@ class FloatingPaddlePlayer:
         b = _cross(normal, a)
         n = _unit(tuple(normal[i] + tilt[0] * a[i] + tilt[1] * b[i] for i in range(3)))
         s = speed * (1.0 + self.rng.normal(0.0, self.speed_noise))
-        return n, (s * n[0], s * n[1], s * n[2])
+        out = (s * n[0], s * n[1], s * n[2])
+        brush = tuple(racket_vel[i] - speed * normal[i] for i in range(3))
+        if (
+            sum(c * c for c in brush) > 1e-12
+        ):  # a brushing stroke (a shot's spin): its brush along the new face
+            bn = sum(b * c for b, c in zip(brush, n, strict=True))
+            out = tuple(out[i] + brush[i] - bn * n[i] for i in range(3))
+        return n, out
 
     def plan_and_follow(
         self,
@@ -207,6 +214,7 @@ class FloatingPaddlePlayer:
         max_ball_speed_mps: float | None = None,
         forehand: bool | None = None,
         min_net_clearance_m: float | None = None,
+        spin: str = "",
     ) -> ShotPlan | None:
         """Plan a return of the incoming `ball` to `target_xy` and take it up; None if no stroke can (the ball
         at least `min_net_clearance_m` over the net, when given: a directed shot's arc).
@@ -238,6 +246,7 @@ class FloatingPaddlePlayer:
             max_ball_speed_mps,
             None if limits is None else limits.racket_speed_mps,
             min_net_clearance_m,
+            spin,
         )
         if plan is None:
             return None

@@ -170,11 +170,11 @@ class HumanoidRuntime:
 
     def plan_return(
         self, ball: BallState, target_xy, bounced, flight_time_range_s, max_speed, forehand, skill=None,
-        speed: str = "", arc_m: float = 0.0,
+        speed: str = "", arc_m: float = 0.0, spin: str = "",
     ) -> bool:  # fmt: skip
         """Pick and schedule a stroke (False: no controller, or no stroke reaches the ball). A directed shot's
         `speed` sets the whole-body controller's swing paces (its `speed`); the learned tracker plays its clips
-        at their own pace, and neither aims for an arc."""
+        at their own pace, and neither aims for an arc or a spin."""
         if self.controller is None:
             return False
         if hasattr(self.controller, "speed"):

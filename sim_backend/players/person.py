@@ -107,6 +107,7 @@ class PersonRuntime:
         skill=None,
         speed="",
         arc_m=0.0,
+        spin="",
     ) -> bool:
         return False
 

@@ -39,7 +39,7 @@ class PlayerRuntime(Protocol):
     def frames_ahead(self, t: float) -> int: ...
     def plan_return(
         self, ball: BallState, target_xy, bounced, flight_time_range_s, max_speed, forehand, skill=None,
-        speed: str = "", arc_m: float = 0.0,
+        speed: str = "", arc_m: float = 0.0, spin: str = "",
     ) -> bool: ...  # fmt: skip
     def plan_serve(self, strike: BallState, target_xy: tuple[float, float]) -> bool: ...
     def toss_point(self, t: float, toss_height_m: float) -> tuple[float, float, float] | None: ...
@@ -104,16 +104,16 @@ class FloatingRuntime:
 
     def plan_return(
         self, ball, target_xy, bounced, flight_time_range_s, max_speed, forehand, skill=None,
-        speed: str = "", arc_m: float = 0.0,
+        speed: str = "", arc_m: float = 0.0, spin: str = "",
     ) -> bool:  # fmt: skip
         plan = self.player.plan_and_follow(ball, target_xy, bounced, flight_time_range_s, max_speed, forehand,
-                                           min_net_clearance_m=arc_m or None)  # fmt: skip
+                                           min_net_clearance_m=arc_m or None, spin=spin)  # fmt: skip
         if plan is None and flight_time_range_s is not None and speed:
             # No flight of the slower part clears the net and lands: the stroke's fastest instead.
             style = SKILL_STYLES.get(skill) if skill else None
             if style is not None:
                 plan = self.player.plan_and_follow(ball, target_xy, bounced, style.flight_time_range_s, max_speed,
-                                                   forehand, min_net_clearance_m=arc_m or None)  # fmt: skip
+                                                   forehand, min_net_clearance_m=arc_m or None, spin=spin)  # fmt: skip
         return plan is not None
 
     def toss_point(self, t: float, toss_height_m: float) -> None:

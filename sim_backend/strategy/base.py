@@ -39,6 +39,9 @@ class Shot:
     speed: str = ""
     arc_m: float = 0.0
     hit: int | None = None
+    spin: str = (
+        ""  # "top", "back", "side" (the racket brushes the ball: sim_backend.ballistics.planner; floating)
+    )
 
     def flight_time_range(self, range_s: tuple[float, float]) -> tuple[float, float]:
         """The part of a stroke's flight-time range its speed class plays."""
@@ -57,6 +60,8 @@ class Shot:
             isinstance(self.hit, bool) or not isinstance(self.hit, int) or self.hit < 2
         ):
             return f"{where}.hit must be a rally's hit number from 2 (the return of serve; the serve is 1), got {self.hit!r}"
+        if self.spin not in ("", "top", "back", "side"):
+            return f"{where}.spin: unknown spin {self.spin!r}; known: top, back, side (or none)"
         if self.speed not in SPEED_CLASSES:
             return f"{where}.speed: unknown speed {self.speed!r}; known: slow, medium, fast (or none)"
         if not (

@@ -33,7 +33,7 @@ def test_shot_targets_are_empties_on_the_table_that_simulate_reads(scene, tmp_pa
         assert abs(shot.target_object.location.z - SURFACE_Z_M) < 1e-6
         assert shot.target_object.lock_location[2]
     first.player, first.skill = "0", "forehand_push"
-    first.speed, first.arc_m = "slow", 0.25
+    first.speed, first.arc_m, first.spin = "slow", 0.25, "top"
     first.target_object.location.xy = (0.9, -0.4)  # the animator drags it
     s.player_1.strategy = "random"  # player 1's shot is not played
     s.player_0.normal_noise_rad, s.player_0.speed_noise = 0.05, 0.1
@@ -43,7 +43,9 @@ def test_shot_targets_are_empties_on_the_table_that_simulate_reads(scene, tmp_pa
     rec = load(tmp_path / "shots.npz")
     settings = rec.meta["settings"]
     (sent,) = settings["shots"]  # player 1's shot is not sent: it plays at random
-    assert (sent["skill"], sent["player"], sent["speed"], sent["arc_m"]) == ("forehand_push", 0, "slow", 0.25)
+    assert (sent["skill"], sent["player"], sent["speed"], sent["arc_m"], sent["spin"]) == (
+        "forehand_push", 0, "slow", 0.25, "top"
+    )  # fmt: skip
     assert sent["target"] == pytest.approx([0.9, -0.4], abs=1e-6)
     assert settings["players"][0]["normal_noise_rad"] == pytest.approx(0.05)
     assert settings["players"][0]["speed_noise"] == pytest.approx(0.1)

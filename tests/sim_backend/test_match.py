@@ -628,3 +628,37 @@ def test_a_shot_numbered_for_a_rally_hit_is_played_at_that_hit() -> None:
     assert len(hits) >= 4 and [h["player"] for h in hits[:4]] == [1, 0, 1, 0]
     assert hits[3]["skill"] == "backhand_push" and hits[3]["target"] == [0.6, -0.2] and hits[3]["shot"] == 0
     assert hits[1]["shot"] is None
+
+
+def _spin_after_first_stroke(spin: str) -> tuple[float, float, float]:
+    """Player 0's listed drive (seed 3, exact players): the ball's topspin (spin along z x the flight's
+    horizontal direction: the top of the ball turning forward), its spin about the vertical just after the hit,
+    and how far the next bounce (on the far half) is from the target."""
+    exact = PlayerSpec(normal_noise_rad=0.0, speed_noise=0.0)
+    shot = Shot("forehand_drive", (1.0, 0.2), 0, spin=spin)
+    rec = simulate(MatchSettings(mode="rally", points=1, seed=3, shots=(shot,), players=(exact, exact),
+                                 first_server=1))  # fmt: skip
+    k, hit = next((i, e) for i, e in enumerate(rec.events) if e["kind"] == "hit" and e.get("target"))
+    bounce = next(e for e in rec.events[k + 1 :] if e["kind"] in ("bounce", "floor", "net"))
+    assert bounce["kind"] == "bounce" and bounce["side"] == 1, bounce
+    j = int(np.searchsorted(rec.time, hit["t"])) + 2
+    w, v = rec.ball_spin[j], rec.ball_vel[j]
+    along = np.array([v[0], v[1], 0.0]) / math.hypot(v[0], v[1])
+    return float(w @ np.cross([0.0, 0.0, 1.0], along)), float(w[2]), math.dist(bounce["pos"][:2], (1.0, 0.2))
+
+
+def test_a_directed_shots_spin_is_brushed_onto_the_ball() -> None:
+    """Topspin: the racket brushes up the ball's back, so its top turns forward (positive topspin); backspin the
+    opposite; sidespin: brushed toward the flight's left, the ball's back turns left, a negative spin about +z.
+    Each still lands on the far half near its target."""
+    own, own_z, _ = _spin_after_first_stroke("")
+    top, _, top_miss = _spin_after_first_stroke("top")
+    back, _, back_miss = _spin_after_first_stroke("back")
+    _, side_z, side_miss = _spin_after_first_stroke("side")
+    report(f"topspin rad/s: own {own:.0f}, top {top:.0f}, back {back:.0f}; about z: own {own_z:.0f}, side {side_z:.0f}; "
+           f"misses {top_miss:.2f} {back_miss:.2f} {side_miss:.2f} m")  # fmt: skip
+    assert top > own + 100 and top > 50
+    assert back < own - 100
+    assert side_z < -100 and abs(side_z) > 3 * abs(own_z)
+    assert max(top_miss, back_miss, side_miss) < 0.3
+    assert Shot("forehand_drive", (1.0, 0.2), 0, spin="curl").problem("shot").startswith("shot.spin")

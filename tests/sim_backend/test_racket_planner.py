@@ -157,6 +157,28 @@ def test_solve_gives_the_asked_outgoing_velocity(mu: float) -> None:
     assert errors.max() < 1e-3
 
 
+def test_solve_with_a_brush_moves_the_racket_along_its_face_and_still_gives_the_outgoing_velocity() -> None:
+    """A brush of 6 m/s up (topspin): the racket's velocity off its normal is the brush's part in the face's
+    plane, and the independent rebound model (Nakashima's, from the racket's frame) gives the asked velocity."""
+    rng = np.random.default_rng(5)
+    brush = np.array([0.0, 0.0, 6.0])
+    worst = 0.0
+    for _ in range(100):
+        v_in = np.array([rng.uniform(-10, -2), rng.uniform(-2, 2), rng.uniform(-3, 1)])
+        spin = rng.uniform(-150.0, 150.0, 3)
+        v_want = np.array([rng.uniform(5, 12), rng.uniform(-2, 2), rng.uniform(0.5, 3.0)])
+        imp = racket.solve(
+            tuple(v_in), tuple(spin), tuple(v_want), E, PHYS.paddle_friction, brush=tuple(brush)
+        )
+        n, v_r = np.array(imp.normal), np.array(imp.racket_vel)
+        tangential = v_r - (v_r @ n) * n
+        np.testing.assert_allclose(tangential, brush - (brush @ n) * n, atol=1e-9)
+        v_out, _ = racket_rebound(v_in, spin, n, v_r, E, PHYS.paddle_friction)
+        worst = max(worst, float(np.linalg.norm(v_out - v_want)))
+    report(f"racket.solve with a 6 m/s brush: worst |v_out - asked| {worst:.2e} m/s")
+    assert worst < 1e-3
+
+
 # ---- planner ------------------------------------------------------------------------------------------
 
 

@@ -117,6 +117,7 @@ def test_valid_settings_pass() -> None:
         ('{"shots": [{"skill": "forehand_drive", "target": [0.5, 0.2], "arc_m": "high"}]}', "shots[0].arc_m"),
         ('{"shots": [{"skill": "forehand_drive", "target": [0.5, 0.2], "arc_m": 2.0}]}', "shots[0].arc_m"),
         ('{"shots": [{"skill": "forehand_drive", "target": [0.5, 0.2], "hit": 1}]}', "shots[0].hit"),
+        ('{"shots": [{"skill": "forehand_drive", "target": [0.5, 0.2], "spin": "curl"}]}', "shots[0].spin"),
     ],
 )
 def test_bad_shot_files_are_refused(tmp_path: Path, text: str, message: str) -> None:
@@ -131,11 +132,12 @@ def test_shot_file_round_trip(tmp_path: Path) -> None:
     path.write_text(json.dumps({"shots": [{"skill": "backhand_drive", "target": [0.7, -0.3], "player": 0}]}))
     assert load_shots(path) == (Shot("backhand_drive", (0.7, -0.3), 0),)
     path.write_text(json.dumps({"shots": [{"skill": "forehand_push", "target": [0.5, 0.1], "speed": "slow",
-                                           "arc_m": 0.3, "hit": 4}]}))  # fmt: skip
+                                           "arc_m": 0.3, "hit": 4, "spin": "back"}]}))  # fmt: skip
     (shot,) = load_shots(path)
-    assert shot == Shot("forehand_push", (0.5, 0.1), None, "slow", 0.3, 4)
+    assert shot == Shot("forehand_push", (0.5, 0.1), None, "slow", 0.3, 4, "back")
     assert MatchSettings(shots=(shot,)).to_dict()["shots"][0] == {
-        "skill": "forehand_push", "target": [0.5, 0.1], "player": None, "speed": "slow", "arc_m": 0.3, "hit": 4
+        "skill": "forehand_push", "target": [0.5, 0.1], "player": None, "speed": "slow", "arc_m": 0.3, "hit": 4,
+        "spin": "back",
     }  # fmt: skip
 
 
