@@ -1,12 +1,13 @@
 """Whole-body controller benchmark: two humanoids on the whole-body QP against MuJoCo stepping the same
 model, measured in the same loop; writes the "Whole-body controller" section of docs/benchmarks.md.
 
-    .venv/bin/python bench/wbc.py              # 4 simulated seconds of each case, about a minute
+    .venv/bin/python bench/wbc.py              # 4 simulated seconds of cases 1-2, case 3 three times: ~3 min
     .venv/bin/python bench/wbc.py --seconds 1  # to check the script
 
 Case 1 holds both bodies in the ready stance; case 2 plays a stroke clip in place on each (the
 contact window's paddle task included); case 3 is what a user runs: `simulate --mode rally` with two
-humanoids on the whole-body controller (seed 11), stroke planning, ball world and recording included.
+humanoids on the whole-body controller (seed 11), stroke planning, ball world and recording included,
+run `--repeats` times (the same play; the median run counts and the range is shown: run it alone).
 The body world steps at 240 Hz, one QP per body per step, as the match steps it (mj_step2, then mj_step1
 at the new state, which the controllers read). The ratios against MuJoCo's own step of the model are the
 figures (the machine is shared, so absolute rates are context), and where the time goes is measured by
@@ -172,12 +173,23 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--points", type=int, default=3, help="rally points of case 3")
+    ap.add_argument(
+        "--repeats", type=int, default=3, help="runs of case 3 (the same play): the median counts"
+    )
     args = ap.parse_args()
-    match = rally(args.points)
+    # The same play again and again: the machine's own noise on it (measured: 1.58-1.77x on one play), the
+    # median run's figures reported with the range.
+    runs = sorted((rally(args.points) for _ in range(max(1, args.repeats))), key=lambda r: r["x_real_time"])
+    match = runs[len(runs) // 2]
+    spread = f"{runs[0]['x_real_time']:.2f}-{runs[-1]['x_real_time']:.2f}"
     rows = [
         ("ready stance, both bodies", run(args.seconds, False)),
         ("stroke clip in place, both bodies", run(args.seconds, True)),
-        (f"humanoid rally, {args.points} points (`simulate --mode rally`, seed 11)", match),
+        (
+            f"humanoid rally, {args.points} points (`simulate --mode rally`, seed 11; median of {len(runs)} runs, "
+            f"{spread}x)",
+            match,
+        ),
     ]
     prof = run(min(args.seconds, 2.0), True, profile=True)
     rev = os.popen(f"git -C {ROOT} rev-parse --short HEAD").read().strip()
