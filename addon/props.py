@@ -331,7 +331,7 @@ class TTS_Shot(bpy.types.PropertyGroup):
     arc_m: FloatProperty(
         name="Arc",
         description="How high the ball passes the net: at least this much between the ball and the net's top "
-        "(0: the planner's own 5 cm margin; floating paddles)",
+        "(0: the planner's own 5 cm margin)",
         default=0.0,
         min=0.0,
         max=1.0,

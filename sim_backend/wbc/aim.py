@@ -67,11 +67,12 @@ def planner_faces(planner, at: BallState, target_xy) -> list[tuple[np.ndarray, n
     return plans
 
 
-def landing_xy(planner, at: BallState, swing, n) -> tuple[float, float] | None:
+def landing_xy(planner, at: BallState, swing, n, min_clearance_m: float = 0.0) -> tuple[float, float] | None:
     """Where the ball `at`, struck by a racket with normal `n` moving at `swing`, first comes down (None
-    when it does not clear the net by the planner's margin or never lands)."""
+    when it does not clear the net by the planner's margin, or by `min_clearance_m` where more: a directed
+    shot's arc, or never lands)."""
     land, clearance = planner.struck_landing(at, tuple(n), tuple(swing))
-    if land is None or clearance <= planner.config.min_net_clearance_m:
+    if land is None or clearance <= max(planner.config.min_net_clearance_m, min_clearance_m):
         return None
     return (float(land.pos[0]), float(land.pos[1]))
 
@@ -85,7 +86,8 @@ def in_safe_court(xy, far_sign: float, margin_m: float = SAFE_MARGIN_M) -> bool:
 
 def face_for_stroke(planner, at: BallState, swing: np.ndarray, target_xy, toward: np.ndarray,
                     plans: list[tuple[np.ndarray, np.ndarray]], tolerance_m: float = 0.15,
-                    turn_cost_m_per_rad: float = 1.0, max_turn_rad: float = math.pi) -> tuple[np.ndarray, float]:  # fmt: skip
+                    turn_cost_m_per_rad: float = 1.0, max_turn_rad: float = math.pi,
+                    min_clearance_m: float = 0.0) -> tuple[np.ndarray, float]:  # fmt: skip
     """The face normal (toward the ball) that sends `at` to the far half with a racket moving at `swing`,
     as near the target as a face near the clip's own allows, and the landing miss.
 
@@ -105,7 +107,7 @@ def face_for_stroke(planner, at: BallState, swing: np.ndarray, target_xy, toward
     def evaluate(n: np.ndarray) -> bool:
         """Score the face `n`; True when it is on target with a small turn (the search can stop)."""
         nonlocal best, best_cost
-        land = landing_xy(planner, at, swing, n)
+        land = landing_xy(planner, at, swing, n, min_clearance_m)
         if land is None or not in_safe_court(land, far):
             return False
         miss = float(np.hypot(land[0] - target[0], land[1] - target[1]))

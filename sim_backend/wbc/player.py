@@ -95,6 +95,7 @@ class WholeBodyPlayer:
         self.last: StepLog | None = None
         self.events: list[str] = []
         self.speed = ""  # the directed shot's speed class (sim_backend.strategy.base.SPEED_CLASSES)
+        self.arc_m = 0.0  # and its arc: faces whose ball clears the net by less are refused
         self.serve_plan = None
         self._data: mujoco.MjData | None = None
         self._t = 0.0  # the time of the last reset or step
@@ -322,7 +323,7 @@ class WholeBodyPlayer:
             plans = starts if starts is not None else self._face_starts(at, target_xy)
             n, miss = face_for_stroke(self.planner, at, swing, target_xy, toward, plans,
                                       self.cfg.face_tolerance_m, self.cfg.face_turn_cost_m_per_rad,
-                                      math.radians(self.cfg.face_turn_limit_deg))  # fmt: skip
+                                      math.radians(self.cfg.face_turn_limit_deg), self.arc_m)  # fmt: skip
         seg.aim_face(at.pos, np.asarray(n, float), miss)
 
     def act(self, t_s: float, data: mujoco.MjData, paddle=None) -> StepLog:

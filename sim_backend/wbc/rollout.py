@@ -77,12 +77,12 @@ def reaim(player, t_s: float, data: mujoco.MjData, seg: Segment) -> None:
     at = seg.choice.ball_at_contact()
     target = far_half_centre(player.side) if seg.target_xy is None else seg.target_xy
     far = 1.0 if target[0] >= 0 else -1.0
-    land = landing_xy(player.planner, at, v, seg.aim_normal)
+    land = landing_xy(player.planner, at, v, seg.aim_normal, player.arc_m)
     if land is not None and in_safe_court(land, far, player.cfg.reaim_margin_m):
         return
     n, miss = face_for_stroke(player.planner, at, v, target, seg.aim_normal, player._face_starts(at, target),
                               player.cfg.face_tolerance_m, player.cfg.face_turn_cost_m_per_rad,
-                              math.radians(player.cfg.reaim_turn_deg))  # fmt: skip
+                              math.radians(player.cfg.reaim_turn_deg), player.arc_m)  # fmt: skip
     if not math.isfinite(miss):
         n, miss = rescue_face(player, at, v, target, seg.aim_normal)
     if not math.isfinite(miss):

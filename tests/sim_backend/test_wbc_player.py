@@ -533,3 +533,31 @@ def test_a_directed_shots_speed_class_sets_the_swing_paces_tried(library) -> Non
         track = player.segment.track
         paces[speed] = next(pace for (_, pace), tr in player._tracks.items() if tr is track)
     assert paces["slow"] in (0.55, 0.4) and paces["fast"] in (1.0, 0.85), paces
+
+
+def test_a_directed_shots_arc_refuses_faces_that_pass_the_net_lower(library) -> None:
+    """Asked for 0.15 m more clearance than its own aim gave, the player's aimed face clears the net by that."""
+    from sim_backend.ballistics.flight import BallState
+    from sim_backend.ballistics.launcher import BallLauncher, LaunchSpec
+
+    player, d = _ready_player(library)
+    shot = BallLauncher(0, LaunchSpec(), BallPhysics()).sample(np.random.default_rng(0))
+    ball = BallState(0.0, shot.pos, shot.vel, shot.spin)
+
+    def clearance(arc: float) -> float:
+        player.reset(0.0, d)
+        player.arc_m = arc
+        assert player.plan(ball, False, (0.8, 0.0), None, 0.0, d)
+        seg = player.segment
+        assert np.isfinite(seg.aim_miss_m)
+        swing = seg.at_contact.paddle_vel * seg.swing_scale
+        _, clear = player.planner.struck_landing(
+            seg.choice.ball_at_contact(), tuple(seg.aim_normal), tuple(swing)
+        )
+        return clear
+
+    own = clearance(0.0)
+    asked = own + 0.15
+    got = clearance(asked)
+    print(f"[test_wbc_player] arc: own clearance {own:.3f} m, asked {asked:.3f}, aimed {got:.3f}")
+    assert got >= asked
