@@ -122,6 +122,15 @@ def main() -> None:
     sr.add_argument("--jobs", type=int, default=2)
     sr.add_argument("--seed", type=int, default=0)
     sr.add_argument("--out", default="runs/strategy_rl")
+    fp = sub.add_parser(
+        "strategy-from-plays", help="fit a strategy on recorded play against a person (its decisions)"
+    )
+    fp.add_argument("recordings", nargs="+", help="recordings of matches with a person player")
+    fp.add_argument(
+        "--goal", default="competitive", help="competitive (points won) or cooperative (shots returned)"
+    )
+    fp.add_argument("--seed", type=int, default=0)
+    fp.add_argument("--out", default="runs/strategy_from_plays")
     ep = sub.add_parser(
         "evaluate-person", help="Table 5: policies against the scripted person -> docs/results/person.md"
     )
@@ -212,6 +221,10 @@ def main() -> None:
         config = PpoConfig(goal=args.goal, opponent=args.opponent, players=args.players, iterations=args.iterations,
                            points=args.points, jobs=args.jobs, seed=args.seed)  # fmt: skip
         print(json.dumps(run_rl(config, Path(args.out))))
+    elif args.command == "strategy-from-plays":
+        from training.strategy.plays import fit_from_plays
+
+        print(json.dumps(fit_from_plays(args.recordings, args.goal, Path(args.out), args.seed)))
     elif args.command == "evaluate-person":
         from training.strategy.evaluate import parse_pairs
         from training.strategy.person import evaluate_person

@@ -112,7 +112,7 @@ class LiveMatch:
     def run(self, out: str | Path) -> Path:
         """Play until the points are played or the match is stopped; save the recording at `out`."""
         recording = simulate(self.settings, watch=self._watch, stop=self.stopped.is_set,
-                             tracks={self.side: self.poses})  # fmt: skip
+                             tracks={self.side: self.poses}, record_decisions=True)  # fmt: skip
         save_recording(recording, out)
         self.write(f"done {out}")
         return Path(out)

@@ -23,6 +23,7 @@ from sim_backend.players.runtime import PlayerRuntime, make_players
 from sim_backend.settings import MatchSettings
 from sim_backend.skill.catalog import SKILL_STYLES
 from sim_backend.strategy.base import MatchContext, Shot, ShotListQueue, Situation, Strategy
+from sim_backend.strategy.decisions import Recorder, to_meta
 from sim_backend.strategy.observation import observe
 from sim_backend.strategy.registry import build_strategy
 from sim_backend.world import quat
@@ -69,6 +70,7 @@ class Strategies:
         rng: np.random.Generator,
         runtimes: list[PlayerRuntime] | None = None,
         overrides: dict[int, Strategy] | None = None,
+        record: tuple[int, ...] = (),
     ) -> None:
         context = MatchContext(ShotListQueue(settings.shots), rng)
         self.shots = context.shots
@@ -80,6 +82,12 @@ class Strategies:
             overrides[i] if i in overrides else build_strategy(spec.strategy, i, context, spec.style())
             for i, spec in enumerate(settings.players)
         ]
+        # The strategies asked for serve targets: the players' own even where a recorder wraps them (`record`:
+        # the players whose decisions are kept, sim_backend.strategy.decisions).
+        self.servers = list(self.by_player)
+        self.recorders = {i: Recorder(self.by_player[i]) for i in record}
+        for i, recorder in self.recorders.items():
+            self.by_player[i] = recorder
 
     def next(self, player: int, ball: BallState | None = None, hit: int | None = None) -> Shot:
         """The shot `player` plays at `ball` (the ball as it comes, for choosing a skill by its side) as the
@@ -131,6 +139,7 @@ def simulate(
     watch: Watch | None = None,
     stop: Callable[[], bool] | None = None,
     tracks: dict[int, object] | None = None,
+    record_decisions: bool = False,
 ) -> Recording:
     """Play `settings.points` points (or until the match is won) and return the recording.
 
@@ -139,7 +148,9 @@ def simulate(
     all the events (training plays many points and reads only how they went). Live play
     (sim_backend.match.live): `watch` sees every recorded frame as it is made; `stop` is asked after every
     step and, once it says True, the point in play is voided ("ended") and the recording returned;
-    `tracks` gives person players their pose sources (a `PoseTrack` or live poses) instead of their files."""
+    `tracks` gives person players their pose sources (a `PoseTrack` or live poses) instead of their files;
+    `record_decisions` (always, when a person plays) keeps the choosing players' decisions in the recording's
+    meta ("decisions": player -> sim_backend.strategy.decisions rows), for learning from the play."""
     settings.validate()
     rng = np.random.default_rng(settings.seed)
     physics = settings.physics
@@ -164,7 +175,10 @@ def simulate(
     # (with n_games the match ended at 11 points and cut a 200-rally run to at most ~21 rallies).
     n_games = settings.n_games if settings.mode == "match" else 2 * settings.points + 1
     referee = Referee(physics, MatchScore(settings.first_server, n_games))
-    picker = Strategies(settings, rng, players, strategies)
+    # Play against a person keeps the agent's decisions: recorded person play can fine-tune it (training).
+    keep = record_decisions or any(spec.kind == "person" for spec in settings.players)
+    record = tuple(i for i in range(len(players)) if chooses[i]) if keep else ()
+    picker = Strategies(settings, rng, players, strategies, record)
     keep_frames = frames
     frames = _Frames(*[[] for _ in range(11)])
     current_shot: dict[int, Shot] = {}
@@ -366,7 +380,7 @@ def simulate(
             rng,
             aero,
             settings,
-            getattr(picker.by_player[server], "serve_target", None),
+            getattr(picker.servers[server], "serve_target", None),
         )
         start = t
         while referee.in_play:
@@ -397,7 +411,10 @@ def simulate(
         ):
             raise Cancelled()
     record(t, world.qpos[0], world.qvel[0], last=True)
-    return _recording(frames, players, referee, settings, 1.0 / frame_dt)
+    rec = _recording(frames, players, referee, settings, 1.0 / frame_dt)
+    if picker.recorders:
+        rec.meta["decisions"] = {str(i): to_meta(r.decisions) for i, r in picker.recorders.items()}
+    return rec
 
 
 def _plan_serve(

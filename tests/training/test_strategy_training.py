@@ -191,3 +191,60 @@ def test_evaluate_strategy_writes_its_tables_and_figures(tmp_path) -> None:
     assert "| competitive | random | random |" in text
     assert json.loads((tmp_path / "strategy.json").read_text())["table3"][0]["strategy"] == "random"
     assert (tmp_path / "strategy" / "landing_competitive_random_vs_random.png").exists()
+
+
+def test_a_strategy_is_fitted_from_a_recordings_kept_decisions(tmp_path) -> None:
+    """A match keeps each choosing player's decisions (always when a person plays): one struck decision per
+    stroke after the serve, as the events count them; strategy-from-plays fits and exports a bundle on them."""
+    from sim_backend.io.live import start_pose
+    from sim_backend.io.poses import write_poses_csv
+    from sim_backend.io.recording import save_recording
+    from sim_backend.match.loop import simulate
+    from sim_backend.settings import MatchSettings, PlayerSpec
+    from sim_backend.strategy.cvae import Decoder
+    from sim_backend.strategy.decisions import from_meta
+    from training.strategy.plays import fit_from_plays
+
+    human = PlayerSpec(limits="human")
+    rec = simulate(
+        MatchSettings(mode="match", points=6, seed=4, players=(human, human)), record_decisions=True
+    )
+    assert set(rec.meta["decisions"]) == {"0", "1"}
+    for side in (0, 1):
+        struck = [d for d in from_meta(rec.meta["decisions"][str(side)]) if d.struck]
+        serves, strokes, after_serve = 0, 0, False
+        for e in rec.events:
+            if e["kind"] == "serve":
+                after_serve = True
+            elif e["kind"] == "hit":
+                if after_serve and e["player"] == side:
+                    serves += 1
+                elif e["player"] == side:
+                    strokes += 1
+                after_serve = False
+        assert len(struck) == strokes, (side, len(struck), strokes, serves)
+    path = tmp_path / "play.npz"
+    save_recording(rec, path)
+    summary = fit_from_plays([str(path)], "cooperative", tmp_path / "out", steps=50)
+    assert summary["demonstrations"] >= 2 and Decoder(tmp_path / "out" / "strategy.npz").latent_dim == 4
+    # Against a person (holding still: it never strikes), the agent's decisions are kept unasked.
+    pos, quat = start_pose(1)
+    poses = write_poses_csv(tmp_path / "still.csv", [0.0], [pos], [quat])
+    person = PlayerSpec(kind="person", poses=str(poses))
+    rec = simulate(MatchSettings(mode="match", points=2, seed=1, players=(human, person)))
+    assert set(rec.meta["decisions"]) == {"0"}
+    save_recording(rec, tmp_path / "person.npz")
+    with pytest.raises(SystemExit, match="demonstrations"):
+        fit_from_plays([str(tmp_path / "person.npz")], "competitive", tmp_path / "none")
+    with pytest.raises(SystemExit, match="keeps no decisions"):
+        fit_from_plays([str(_plain(tmp_path))], "competitive", tmp_path / "x")
+
+
+def _plain(tmp_path):
+    from sim_backend.io.recording import save_recording
+    from sim_backend.match.loop import simulate
+    from sim_backend.settings import MatchSettings
+
+    path = tmp_path / "plain.npz"
+    save_recording(simulate(MatchSettings(mode="match", points=1, seed=2)), path)
+    return path

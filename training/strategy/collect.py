@@ -20,6 +20,7 @@ from sim_backend.settings import MatchSettings, PlayerSpec
 from sim_backend.skill.catalog import SKILLS
 from sim_backend.strategy.base import MatchContext, Shot, ShotListQueue, Situation
 from sim_backend.strategy.cvae import CvaePlay, encode_action
+from sim_backend.strategy.decisions import Decision, Recorder
 from sim_backend.strategy.observation import OBS_DIM, target_to_own, target_to_world
 from sim_backend.strategy.registry import build_strategy
 
@@ -50,45 +51,6 @@ class ExplorePlay:
 
     def new_point(self) -> None:
         pass
-
-
-@dataclass
-class Decision:
-    point: int  # the point's number in its game (0-based)
-    t: float
-    obs: np.ndarray
-    skill: str
-    target_own: tuple[float, float]
-    struck: bool = False
-    draw: dict | None = None  # what an RL policy drew (for its probability ratios)
-
-
-class Recorder:
-    """Wraps a strategy and keeps every decision."""
-
-    def __init__(self, inner) -> None:
-        self.inner = inner
-        self.decisions: list[Decision] = []
-        self.point = -1
-
-    def next_shot(self, situation: Situation) -> Shot:
-        shot = self.inner.next_shot(situation)
-        t = situation.ball.t_s if situation.ball is not None else 0.0
-        self.decisions.append(
-            Decision(self.point, t, situation.observation.copy(), shot.skill,
-                     target_to_own(situation.player, shot.target_xy), draw=getattr(self.inner, "last_draw", None))
-        )  # fmt: skip
-        return shot
-
-    def played(self) -> None:
-        """The player struck the ball: its decision in this point (a serve is struck without one)."""
-        if self.decisions and self.decisions[-1].point == self.point:
-            self.decisions[-1].struck = True
-        self.inner.played()
-
-    def new_point(self) -> None:
-        self.point += 1
-        self.inner.new_point()
 
 
 @dataclass(frozen=True)
