@@ -137,8 +137,9 @@ def live_request(settings, props_module) -> dict:
 
 
 class LiveSession:
-    """One live match as the operator drives it: `event` for the mouse and wheel, `tick` on the timer,
-    then `finished` once the child has saved the recording (`job.result`) or failed (`job.error`)."""
+    """One live match as the operator drives it: `mouse` or `controller` for the person's paddle, `stop` for
+    Esc, `tick` on the timer, which says when the child has saved the recording (`job.result`) or failed
+    (`job.error`)."""
 
     def __init__(
         self, context: bpy.types.Context, request: dict, out: Path, side: int, hand: str = "right"
