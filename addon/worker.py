@@ -80,6 +80,7 @@ def simulate_to_file(request: dict[str, Any], out: str | os.PathLike[str], progr
     from sim_backend.match.loop import simulate
 
     recording = simulate(match_settings(request), progress=progress)
+    Path(out).parent.mkdir(parents=True, exist_ok=True)  # as the child process's job makes it
     save_recording(recording, out)
     return Path(out)
 

@@ -42,6 +42,14 @@ def test_child_process_writes_the_recording(installed: Path, tmp_path: Path) -> 
     assert strokes and strokes[0]["skill"] == "forehand_push" and strokes[0]["target"] == [0.8, -0.2]
 
 
+def test_in_process_simulation_makes_the_recordings_folder(installed: Path, tmp_path: Path) -> None:
+    """Under -b the add-on simulates in its own process: a recording path in a folder not yet made works
+    there as in the child process (which makes it), instead of failing on the temporary file."""
+    out = tmp_path / "not" / "yet" / "made.npz"
+    assert _worker().simulate_to_file(_request(), out) == out
+    assert load(out).meta["seed"] == 4
+
+
 def test_child_process_reports_bad_settings(installed: Path, tmp_path: Path) -> None:
     bad = _request(players=[{"kind": "humanoid", "handedness": "right", "height_m": 2.5}] * 2)
     job = _worker().SimulationJob(bad, tmp_path / "bad.npz")
