@@ -107,10 +107,13 @@ class SimulationJob:
     _lines: queue.Queue = field(default_factory=queue.Queue)
     _stderr: list[str] = field(default_factory=list)
 
+    _mode: tuple[str, ...] = ()  # the child's mode arguments (LiveJob: --live)
+
     def start(self) -> None:
         self.out.parent.mkdir(parents=True, exist_ok=True)
         self.process = subprocess.Popen(
-            [sys.executable, "-u", str(Path(__file__)), json.dumps(self.request), str(self.out)],
+            [sys.executable, "-u", str(Path(__file__)), *self._mode, json.dumps(self.request), str(self.out)],
+            stdin=subprocess.PIPE if self._mode else None,
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
@@ -186,19 +189,7 @@ class LiveJob(SimulationJob):
     frame: dict | None = None
     meta: dict | None = None
     frames_seen: int = 0
-
-    def start(self) -> None:
-        self.out.parent.mkdir(parents=True, exist_ok=True)
-        self.process = subprocess.Popen(
-            [sys.executable, "-u", str(Path(__file__)), "--live", json.dumps(self.request), str(self.out)],
-            stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env=child_environment(),
-        )
-        threading.Thread(target=self._read, args=(self.process.stdout, self._lines), daemon=True).start()
-        threading.Thread(target=self._drain_stderr, daemon=True).start()
+    _mode: tuple[str, ...] = ("--live",)
 
     def _send(self, line: str) -> None:
         if self.process is None or self.process.poll() is not None or self.process.stdin is None:

@@ -32,18 +32,9 @@ def facing_quat(side: int, tilt_rad: float = 0.0, yaw_rad: float = 0.0) -> Quat:
     person's left > 0)."""
     # Local z onto the face's normal: a turn about y by (90 deg - tilt) puts z at (cos tilt, 0, sin tilt),
     # then a turn about z by yaw (and by 180 deg for side 1).
-    a = 0.5 * (math.pi / 2 - tilt_rad)
-    qy = (math.cos(a), 0.0, math.sin(a), 0.0)
-    b = 0.5 * (yaw_rad + (math.pi if side == 1 else 0.0))
-    qz = (math.cos(b), 0.0, 0.0, math.sin(b))
-    w1, x1, y1, z1 = qz
-    w2, x2, y2, z2 = qy
-    return (
-        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-    )
+    about_y = Q.from_axis_angle((0.0, 1.0, 0.0), math.pi / 2 - tilt_rad)
+    about_z = Q.from_axis_angle((0.0, 0.0, 1.0), yaw_rad + (math.pi if side == 1 else 0.0))
+    return Q.mul(about_z, about_y)
 
 
 def start_pose(side: int) -> tuple[Vec, Quat]:
