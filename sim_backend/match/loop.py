@@ -229,11 +229,6 @@ def simulate(
         shot = current_shot.get(receiver) or picker.next(receiver, ball, hit)
         current_shot[receiver] = shot
         style = SKILL_STYLES[shot.skill]
-        extra = (
-            {"speed": shot.speed, "arc_m": shot.arc_m, "spin": shot.spin}
-            if shot.speed or shot.arc_m or shot.spin
-            else {}
-        )
         players[receiver].plan_return(
             ball,
             shot.target_xy,
@@ -242,7 +237,9 @@ def simulate(
             style.max_ball_speed_mps,
             None,
             skill=shot.skill,
-            **extra,
+            speed=shot.speed,
+            arc_m=shot.arc_m,
+            spin=shot.spin,
         )
 
     def step_frame() -> None:

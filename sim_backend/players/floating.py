@@ -197,10 +197,9 @@ class FloatingPaddlePlayer:
         n = _unit(tuple(normal[i] + tilt[0] * a[i] + tilt[1] * b[i] for i in range(3)))
         s = speed * (1.0 + self.rng.normal(0.0, self.speed_noise))
         out = (s * n[0], s * n[1], s * n[2])
+        # A brushing stroke (a shot's spin) keeps its brush, along the new face.
         brush = tuple(racket_vel[i] - speed * normal[i] for i in range(3))
-        if (
-            sum(c * c for c in brush) > 1e-12
-        ):  # a brushing stroke (a shot's spin): its brush along the new face
+        if sum(c * c for c in brush) > 1e-12:
             bn = sum(b * c for b, c in zip(brush, n, strict=True))
             out = tuple(out[i] + brush[i] - bn * n[i] for i in range(3))
         return n, out

@@ -9,6 +9,7 @@ from typing import Protocol
 import numpy as np
 
 from sim_backend.ballistics.flight import BallState
+from sim_backend.ballistics.planner import SPINS
 from sim_backend.skill.catalog import check_skill
 from sim_backend.world.dimensions import TABLE
 
@@ -60,7 +61,7 @@ class Shot:
             isinstance(self.hit, bool) or not isinstance(self.hit, int) or self.hit < 2
         ):
             return f"{where}.hit must be a rally's hit number from 2 (the return of serve; the serve is 1), got {self.hit!r}"
-        if self.spin not in ("", "top", "back", "side"):
+        if self.spin not in SPINS:
             return f"{where}.spin: unknown spin {self.spin!r}; known: top, back, side (or none)"
         if self.speed not in SPEED_CLASSES:
             return f"{where}.speed: unknown speed {self.speed!r}; known: slow, medium, fast (or none)"
