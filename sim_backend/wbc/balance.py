@@ -47,11 +47,12 @@ class BalancePlan:
         for s in steps:
             stance = where[1 - s.foot]
             centre = where.mean(axis=0)
-            t_shift = s.t_lift_s - shift_s
+            shift = shift_s if s.shift_s is None else s.shift_s
+            t_shift = s.t_lift_s - shift
             if t < t_shift:
                 return centre
             if t < s.t_lift_s:
-                u = (t - t_shift) / shift_s
+                u = (t - t_shift) / shift
                 return (1 - u) * centre + u * stance
             if t < s.t_land_s:
                 return stance

@@ -21,6 +21,24 @@ class StepTiming:
     lift_m: float = 0.05
     min_move_m: float = 0.02
     max_step_m: float = 0.5  # one step's reach on the floor
+    # A step that lifts right after another lands (the body already moving) shifts its weight this long
+    # (None: `shift_s`); each foot steps at most `steps_per_foot` times in one change of stance.
+    next_shift_s: float | None = None
+    steps_per_foot: int = 1
+
+    def shift_after(self, k: int) -> float:
+        """The weight shift before the `k`-th step (0: the first) of one change of stance."""
+        return self.shift_s if k == 0 or self.next_shift_s is None else self.next_shift_s
+
+    def fit(self, available_s: float) -> int:
+        """How many steps one after another fit in `available_s` (the settle after the last included)."""
+        t = available_s - self.settle_s
+        first = self.shift_s + self.swing_s
+        if self.next_shift_s is None:
+            return max(int(np.floor(t / first + 1e-9)), 0)
+        if t < first - 1e-9:
+            return 0
+        return 1 + int(np.floor((t - first) / (self.next_shift_s + self.swing_s) + 1e-9))
 
 
 @dataclass(frozen=True)
@@ -31,6 +49,7 @@ class FootStep:
     start: np.ndarray  # sole centre (3,)
     end: np.ndarray
     lift_m: float
+    shift_s: float | None = None  # its weight shift before the lift (None: the balance plan's own)
 
     def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The swing foot's position, velocity and acceleration at `t_s` (clamped to the swing)."""

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from sim_backend.skill.reference import DEFAULT_MOTIONS, Stroke, StrokeLibrary
-from sim_backend.wbc.footsteps import FootStep, StepTiming, steps_needed
+from sim_backend.wbc.footsteps import FootStep, StepTiming
 
 # The library of what this body performs (python -m training.motions feasible): the authored clips
 # replayed on the whole-body controller and recorded, each at the fastest pace at which the body held it.
@@ -72,51 +72,71 @@ def paced_library(library: StrokeLibrary, paces: dict[str, float]) -> StrokeLibr
     return StrokeLibrary(strokes, library.ready, library.config, library.footwork)
 
 
+def _step_offset(way: np.ndarray, ahead: np.ndarray, left: np.ndarray, timing: StepTiming, max_forward_m: float,
+                 max_back_m: float, max_side_m: float) -> np.ndarray:  # fmt: skip
+    """One step's move on the floor toward `way` (..., 2), within what this body was measured to stand
+    (docs/wbc.md): forward steps longer than 0.15 m fell, back steps of 0.3 m and side steps of 0.35 m held."""
+    fwd, side = way @ ahead, way @ left
+    d = (np.clip(fwd, -max_back_m, max_forward_m)[..., None] * ahead
+         + np.clip(side, -max_side_m, max_side_m)[..., None] * left)  # fmt: skip
+    length = np.sqrt(np.sum(d * d, axis=-1))
+    return np.where(
+        (length > timing.max_step_m)[..., None],
+        d * (timing.max_step_m / np.maximum(length, 1e-12))[..., None],
+        d,
+    )
+
+
+def _widened(
+    end: np.ndarray, other: np.ndarray, foot: int, left: np.ndarray, min_width_m: float
+) -> np.ndarray:
+    """`end` (..., 2) of `foot` kept `min_width_m` beside `other` (the left foot left of the right one)."""
+    sign = 1.0 if foot == 1 else -1.0
+    gap = sign * ((end - other) @ left)
+    return end + np.where(gap < min_width_m, sign * (min_width_m - gap), 0.0)[..., None] * left
+
+
 def reach_steps(feet_now: np.ndarray, feet_goal: np.ndarray, t_start_s: float, t_done_s: float,
                 facing_yaw: float, timing: StepTiming = StepTiming(), min_width_m: float = 0.22,
                 max_forward_m: float = 0.15, max_back_m: float = 0.3, max_side_m: float = 0.35,
                 ) -> tuple[list[FootStep], np.ndarray]:  # fmt: skip
     """Steps from `feet_now` toward `feet_goal` (2, 3: right, left sole centres) from `t_start_s`, landed
-    by `t_done_s - settle_s`: each foot that must move more than `min_move_m`, the lead foot first (the
-    right one for a move to the right), each at most `max_step_m`, as many as fit. Returns the steps and
-    where the feet end. The feet stay at least `min_width_m` apart sideways (facing frame)."""
+    by `t_done_s - settle_s`, as many as fit: in rounds, each foot that still must move more than
+    `min_move_m` once per round, the lead foot first (the right one for a move to the right), at most
+    `steps_per_foot` rounds (a shuffle: right, left, right, left for a long way to the right), each step
+    within the body's measured step (`_step_offset`). Returns the steps and where the feet end. The feet
+    stay at least `min_width_m` apart sideways (facing frame)."""
     feet_now = np.asarray(feet_now, float)
     feet_goal = np.asarray(feet_goal, float)
-    way = feet_goal[:, 0:2] - feet_now[:, 0:2]
-    order = list(dict.fromkeys(steps_needed(feet_now, feet_goal, timing)))  # each foot once, lead first
-    per_step = timing.shift_s + timing.swing_s
-    fit = int(np.floor((t_done_s - timing.settle_s - t_start_s) / per_step + 1e-9))
-    order = order[: max(fit, 0)]
     left = np.array([-np.sin(facing_yaw), np.cos(facing_yaw)])  # the player's left on the floor
     ahead = np.array([np.cos(facing_yaw), np.sin(facing_yaw)])
+    move = (feet_goal - feet_now)[:, 0:2].mean(axis=0)
+    lead = feet_now[:, 0:2] @ move  # how far each foot is along the move
+    first = 1 if lead[1] > lead[0] else 0
+    fit = timing.fit(t_done_s - t_start_s)
     where = feet_now.copy()
-    steps = []
+    steps: list[FootStep] = []
     t = t_start_s
-    for f in order:
-        # Each step within what this body was measured to stand (docs/wbc.md): forward steps longer than
-        # 0.15 m fell, back steps of 0.3 m and side steps of 0.35 m held.
-        fwd, side = float(way[f] @ ahead), float(way[f] @ left)
-        d = (
-            float(np.clip(fwd, -max_back_m, max_forward_m)) * ahead
-            + float(np.clip(side, -max_side_m, max_side_m)) * left
-        )
-        n = float(np.linalg.norm(d))
-        if n > timing.max_step_m:
-            d = d * (timing.max_step_m / n)
-        end = where[f].copy()
-        end[0:2] += d
-        end[2] = feet_now[f, 2]
-        other = where[1 - f]
-        # Keep the left foot left of the right one by `min_width_m`.
-        sign = 1.0 if f == 1 else -1.0
-        gap = sign * float((end[0:2] - other[0:2]) @ left)
-        if gap < min_width_m:
-            end[0:2] += sign * (min_width_m - gap) * left
-        t_lift = t + timing.shift_s
-        t_land = t_lift + timing.swing_s
-        steps.append(FootStep(f, t_lift, t_land, where[f].copy(), end, timing.lift_m))
-        where[f] = end
-        t = t_land
+    for _ in range(timing.steps_per_foot):
+        for f in (first, 1 - first):
+            way = feet_goal[f, 0:2] - where[f, 0:2]
+            if len(steps) >= fit or float(np.linalg.norm(way)) <= timing.min_move_m:
+                continue
+            end = where[f].copy()
+            end[0:2] = _widened(
+                where[f, 0:2] + _step_offset(way, ahead, left, timing, max_forward_m, max_back_m, max_side_m),
+                where[1 - f, 0:2],
+                f,
+                left,
+                min_width_m,
+            )
+            end[2] = feet_now[f, 2]
+            shift = timing.shift_after(len(steps))
+            t_lift = t + shift
+            t_land = t_lift + timing.swing_s
+            steps.append(FootStep(f, t_lift, t_land, where[f].copy(), end, timing.lift_m, shift))
+            where[f] = end
+            t = t_land
     return steps, where
 
 
@@ -128,48 +148,29 @@ def reach_ends(feet_now: np.ndarray, goals: np.ndarray, t_start_s: float, t_done
     returns the soles' (n, 2, 2) floor positions. The stroke chooser asks this of every variation at
     every ball instant (hundreds per ball), where one `reach_steps` per pair was most of its time."""
     now = np.asarray(feet_now, float)[:, 0:2]
-    way = np.asarray(goals, float)[:, :, 0:2] - now  # (n, 2, 2)
-    n = len(way)
-    ways = np.sqrt(np.sum(way * way, axis=2))  # (n, 2)
-    move = way.mean(axis=1)  # (n, 2)
+    goal = np.asarray(goals, float)[:, :, 0:2]
+    n = len(goal)
+    move = (goal - now).mean(axis=1)  # (n, 2)
     lead = move @ now.T  # (n, 2): how far each foot is along the move
-    first = (lead[:, 1] > lead[:, 0]).astype(int)  # the lead foot (the right one on a tie, as argsort)
-    rows = np.arange(n)
-    moves_first = ways[rows, first] > timing.min_move_m
-    moves_second = ways[rows, 1 - first] > timing.min_move_m
-    fit = np.floor(
-        (np.asarray(t_done_s, float) - timing.settle_s - t_start_s) / (timing.shift_s + timing.swing_s) + 1e-9
-    )
-    # The feet that step, in order: the lead foot if it must move, then the other.
-    a = np.where(moves_first, first, np.where(moves_second, 1 - first, -1))
-    a = np.where(fit >= 1, a, -1)
-    b = np.where(moves_first & moves_second & (fit >= 2), 1 - first, -1)
+    first = (lead[:, 1] > lead[:, 0]).astype(int)  # the lead foot (the right one on a tie)
+    fit = np.array([timing.fit(float(a)) for a in np.asarray(t_done_s, float) - t_start_s])
     left = np.array([-np.sin(facing_yaw), np.cos(facing_yaw)])
     ahead = np.array([np.cos(facing_yaw), np.sin(facing_yaw)])
-    fwd, side = way @ ahead, way @ left  # (n, 2)
-    d = (np.clip(fwd, -max_back_m, max_forward_m)[..., None] * ahead
-         + np.clip(side, -max_side_m, max_side_m)[..., None] * left)  # fmt: skip
-    length = np.sqrt(np.sum(d * d, axis=2))
-    d = np.where(
-        (length > timing.max_step_m)[..., None],
-        d * (timing.max_step_m / np.maximum(length, 1e-12))[..., None],
-        d,
-    )
-    raw = now + d  # (n, 2, 2) each foot's end if it steps
-
-    def widened(end: np.ndarray, other: np.ndarray, foot: int) -> np.ndarray:
-        # The left foot kept left of the right one by `min_width_m`.
-        sign = 1.0 if foot == 1 else -1.0
-        gap = sign * ((end - other) @ left)
-        return end + np.where(gap < min_width_m, sign * (min_width_m - gap), 0.0)[:, None] * left
-
+    rows = np.arange(n)
     where = np.broadcast_to(now, (n, 2, 2)).copy()
-    for foot in (0, 1):
-        sel = a == foot
-        where[sel, foot] = widened(raw[sel, foot], now[1 - foot][None, :], foot)
-    for foot in (0, 1):
-        sel = b == foot
-        where[sel, foot] = widened(raw[sel, foot], where[sel, 1 - foot], foot)
+    count = np.zeros(n, int)
+    for _ in range(timing.steps_per_foot):
+        for slot in (0, 1):
+            foot = first if slot == 0 else 1 - first
+            way = goal[rows, foot] - where[rows, foot]  # (n, 2)
+            go = (np.sqrt(np.sum(way * way, axis=1)) > timing.min_move_m) & (count < fit)
+            step = where[rows, foot] + _step_offset(
+                way, ahead, left, timing, max_forward_m, max_back_m, max_side_m
+            )
+            for f in (0, 1):
+                sel = go & (foot == f)
+                where[sel, f] = _widened(step[sel], where[sel, 1 - f], f, left, min_width_m)
+            count += go
     return where
 
 

@@ -112,6 +112,12 @@ def test_the_balance_plan_is_a_pendulum_at_rest_over_its_last_support() -> None:
     k = 30
     dxi = (plan.xi[k + 1] - plan.xi[k]) / plan.dt
     assert np.allclose(dxi, plan.omega * (plan.xi[k] - plan.p[k]), atol=0.05)
+    # A step with its own weight shift (a shuffle's later steps): the pressure reaches the stance foot over it.
+    quick = FootStep(0, 0.2, 0.5, feet[0], feet[0] + [0.0, -0.3, 0.0], 0.05, shift_s=0.04)
+    plan = BalancePlan(0.0, feet, [quick], com_height_m=0.9, shift_s=0.1)
+    assert np.allclose(plan.reference(0.15)[0], [0.0, 0.0])  # before its shift: between the soles
+    # 0.015 s into its 0.04 s shift: 0.375 of the way onto the left sole.
+    assert np.allclose(plan.reference(0.175)[0], 0.375 * feet[1, 0:2])
 
 
 def test_a_step_without_a_solution_holds_the_body_and_logs_it(monkeypatch) -> None:

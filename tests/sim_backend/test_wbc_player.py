@@ -5,6 +5,7 @@ forces in their friction pyramids, torques in their limits); in a match it serve
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import mujoco
 import numpy as np
@@ -58,6 +59,28 @@ def test_steps_stay_within_what_the_body_was_measured_to_stand() -> None:
     assert end[1, 1] - end[0, 1] == pytest.approx(0.22)
 
 
+def test_a_long_way_is_a_shuffle_of_several_steps_per_foot_the_later_ones_shifting_weight_sooner() -> None:
+    feet = np.array([[-1.68, -0.157, 0.03], [-1.68, 0.157, 0.03]])  # right, left; 0.314 m apart
+    goal = feet + [0.0, -0.6, 0.0]  # 0.6 m to the right: more than one side step of 0.35 m
+    timing = StepTiming(shift_s=0.28, swing_s=0.27, settle_s=0.05, min_move_m=0.05, max_step_m=0.4,
+                        next_shift_s=0.1, steps_per_foot=2)  # fmt: skip
+    steps, end = reach_steps(feet, goal, 0.0, 5.0, 0.0, timing)
+    # Right 0.35, left 0.35 (the feet 0.314 apart again), then the rest, 0.25 each, in the same order.
+    assert [s.foot for s in steps] == [0, 1, 0, 1]
+    assert np.allclose([s.end[1] - s.start[1] for s in steps], [-0.35, -0.35, -0.25, -0.25])
+    assert np.allclose(end, goal)
+    # The first lift after 0.28 s of weight shift, each later one 0.1 s after the last landing.
+    lifts = [(0.28, 0.55), (0.65, 0.92), (1.02, 1.29), (1.39, 1.66)]
+    assert np.allclose([(s.t_lift_s, s.t_land_s) for s in steps], lifts)
+    assert [s.shift_s for s in steps] == [0.28, 0.1, 0.1, 0.1]
+    # 1.4 s leaves 1.35 s before the settle: 0.55 + 2 x 0.37 = 1.29 fits three steps, not four.
+    steps, end = reach_steps(feet, goal, 0.0, 1.4, 0.0, timing)
+    assert [s.foot for s in steps] == [0, 1, 0] and end[0, 1] - end[1, 1] == pytest.approx(-0.564)
+    # One round per foot (the default) stops after 0.35 m each, whatever the time.
+    _, end = reach_steps(feet, goal, 0.0, 5.0, 0.0, replace(timing, steps_per_foot=1))
+    assert np.allclose(end[:, 1] - feet[:, 1], -0.35)
+
+
 def test_the_stroke_choosers_stances_for_many_goals_at_once_are_reach_steps_ends() -> None:
     """`reach_ends` (all of a ball's candidate stances in one pass) ends the feet where `reach_steps`
     (checked by hand above) does, goal by goal: far and near goals, any time left, both facings, crossed
@@ -71,10 +94,12 @@ def test_the_stroke_choosers_stances_for_many_goals_at_once_are_reach_steps_ends
         goals[:20] = feet + [0.3, 0.0, 0.0]  # straight ahead: both feet equally far along, a tie
         goals[20:40] = feet  # nowhere to go
         done = rng.uniform(-0.2, 1.5, 300)
-        ends = reach_ends(feet, goals, 0.1, done, yaw, TIMING)
-        for g, t, e in zip(goals, done, ends, strict=True):
-            _, want = reach_steps(feet, g, 0.1, t, yaw, TIMING)
-            assert np.allclose(e, want[:, 0:2], atol=1e-12)
+        shuffle = replace(TIMING, next_shift_s=0.06, steps_per_foot=3)
+        for timing in (TIMING, shuffle):
+            ends = reach_ends(feet, goals, 0.1, done, yaw, timing)
+            for g, t, e in zip(goals, done, ends, strict=True):
+                _, want = reach_steps(feet, g, 0.1, t, yaw, timing)
+                assert np.allclose(e, want[:, 0:2], atol=1e-12)
 
 
 def test_a_paced_stroke_is_the_same_path_slower(library) -> None:
