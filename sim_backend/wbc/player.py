@@ -40,7 +40,15 @@ from sim_backend.wbc.footsteps import FootStep
 from sim_backend.wbc.player_config import WbcPlayerConfig
 from sim_backend.wbc.rollout import predict_paddle, reaim
 from sim_backend.wbc.segment import Blend, Segment
-from sim_backend.wbc.stance import authored_shift, com_drop, paced_library, reach_steps, whole_body_library
+from sim_backend.wbc.stance import (
+    authored_shift,
+    com_drop,
+    is_reach,
+    paced_library,
+    reach_steps,
+    whole_body_library,
+    without_reach,
+)
 from sim_backend.wbc.track import ClipKinematics, ClipTrack, TrackSample, rotation_vector
 from sim_backend.world.body_world import FALL_PELVIS_Z_M, PlayerIndex
 
@@ -61,6 +69,8 @@ class WholeBodyPlayer:
         self.library = paced_library(
             whole_body_library(library) if config.feasible else library, dict(config.paces)
         )
+        if not config.reach:
+            self.library = without_reach(self.library)
         self.control = BallControl(self.library, physics, config.limits)
         self.planner = self.control.planner
         self.lateral_sign = -1.0 if library.config.handedness == "left" else 1.0
@@ -83,9 +93,9 @@ class WholeBodyPlayer:
             for sk, limit in self.forward_limit.items():
                 for st in self.library.strokes.get(sk, []):
                     held[id(st)] = limit - float(authored_shift(st)[0])
-        self.chooser = StanceChooser(
-            self.control, feet0, config.timing, config.steps_before_contact_s, forward_limit=held
-        )
+        reaching = {id(st) for ss in self.library.strokes.values() for st in ss if is_reach(st)}
+        self.chooser = StanceChooser(self.control, feet0, config.timing, config.steps_before_contact_s,
+                                     forward_limit=held, reaching=reaching)  # fmt: skip
         self.segment: Segment | None = None
         self.steps: list[FootStep] = []
         self.balance: BalancePlan | None = None

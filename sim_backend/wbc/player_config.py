@@ -57,6 +57,11 @@ class WbcPlayerConfig:
     # free). Drill 4 x 300 balls 1024 -> 1066 returned (docs/wbc.md, "The paddle at the contact step").
     weights: T.TaskWeights = T.TaskWeights(contact_before_s=0.5, paddle_spin=0.1)
     feasible: bool = True  # play the feasible library's strokes (presets/motions_feasible) where it has them
+    # A commanded skill may be played by its reaching variations (the contact 0.22 m beside the usual one, the
+    # feet where they are) where its usual stance is beyond the steps; never in free play. Drill, 900 balls
+    # (seeds 0-2): the commanded skill played 0.46 -> 0.57 of the strokes, skill accuracy 0.37 -> 0.45,
+    # returned 810 -> 794 (docs/wbc.md, "Reaching variations").
+    reach: bool = True
     # Each stroke is played at the fastest of these paces whose aimed face lands on target within
     # `max_face_turn_deg` of the clip's own face at the contact (else at the one with the least miss plus
     # `face_turn_cost_m_per_rad` x turn): a fast swing aimed at a short target needs a glancing face far

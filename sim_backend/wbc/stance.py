@@ -29,6 +29,22 @@ def is_feasible(stroke: Stroke) -> bool:
     return stroke.clip.meta.get("generator", {}).get("name") == FEASIBLE_GENERATOR
 
 
+# A reaching variation's name holds this (training.motions.feasible: forehand_drive_reach_NN): the contact
+# 0.22 m to either side of where the skill's stance puts it, the feet where they are.
+REACH_MARK = "_reach_"
+
+
+def is_reach(stroke: Stroke) -> bool:
+    """Whether the stroke is one of the feasible library's reaching variations."""
+    return REACH_MARK in str(stroke.clip.meta.get("name", ""))
+
+
+def without_reach(library: StrokeLibrary) -> StrokeLibrary:
+    """`library` without its reaching variations."""
+    strokes = {sk: [s for s in ss if not is_reach(s)] for sk, ss in library.strokes.items()}
+    return StrokeLibrary(strokes, library.ready, library.config, library.footwork)
+
+
 def authored_shift(stroke: Stroke) -> np.ndarray:
     """Where the feasible library played the clip against where it was authored (pushes: further back)."""
     if not is_feasible(stroke):

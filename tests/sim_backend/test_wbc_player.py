@@ -586,3 +586,37 @@ def test_a_directed_shots_arc_refuses_faces_that_pass_the_net_lower(library) -> 
     got = clearance(asked)
     print(f"[test_wbc_player] arc: own clearance {own:.3f} m, asked {asked:.3f}, aimed {got:.3f}")
     assert got >= asked
+
+
+def test_a_commanded_skill_the_feet_cannot_reach_in_time_is_played_by_a_reaching_variation_never_free_play(
+    library,
+) -> None:
+    """A low ball passing 0.3 m to the player's right (its forehand side), reachable in 0.55-0.75 s, when a step
+    needs 0.9 s: the commanded backhand push's usual contacts are 0.05 m right of the stance or 0.09 m left,
+X
+    Played freely, the ball gets a forehand stroke and no reaching variation is even ranked."""
+    from sim_backend.ballistics.flight import BallState
+    from sim_backend.wbc.stance import is_reach
+
+    player, d = _ready_player(library)
+    feet = player.feet_now(d)
+    body = player.body_xy(d)
+    states = [
+        BallState(
+            t, (body[0] + 0.37 + 2.0 * (0.75 - t), body[1] - 0.3, 0.87), (-2.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+        )
+        for t in np.arange(0.55, 0.76, 0.01)
+    ]
+    ch = player.chooser
+    asked = ch._ranked(states, 0.0, 0.0, feet, 0.0, "backhand_push", player.lateral_sign, body)
+    assert is_reach(asked[0].choice.stroke)
+    usual = [c for c in asked if not is_reach(c.choice.stroke)]
+    assert asked[0].residual_m < min(c.residual_m for c in usual) - 0.1
+    free = ch._ranked(states, 0.0, 0.0, feet, 0.0, None, player.lateral_sign, body)
+    assert free and {c.choice.skill for c in free} <= {"forehand_push", "forehand_drive"}
+    assert not any(is_reach(c.choice.stroke) for c in free)
+    # Switched off (WbcPlayerConfig.reach), the player's library has none.
+    off = WholeBodyPlayer(
+        player.model, player.p, library, BallPhysics(), 0, 0.0, WbcPlayerConfig(reach=False)
+    )
+    assert not any(is_reach(st) for ss in off.library.strokes.values() for st in ss)

@@ -110,3 +110,30 @@ def test_the_feasible_smash_is_the_fastest_stroke(manifest: dict) -> None:
     smash = speeds.pop("forehand_smash")
     assert len(smash) >= 10 and max(smash) >= 10.0
     assert all(np.median(smash) > np.median(v) for v in speeds.values())
+
+
+def test_a_build_that_keeps_the_library_adds_only_the_new_sources(tmp_path) -> None:
+    """`keep`: the clips already built stay byte for byte (not recorded again), the new source is filtered
+    and listed beside them, each clip saying which build made it."""
+    import shutil
+
+    from training.motions.feasible import build_feasible, reach_stroke
+
+    shipped = json.loads((FEASIBLE_MOTIONS / "manifest.json").read_text())
+    out = tmp_path / "feasible"
+    out.mkdir()
+    ready = next(c for c in shipped["clips"] if c["name"] == "ready")
+    shutil.copy2(FEASIBLE_MOTIONS / ready["file"], out / ready["file"])
+    (out / "manifest.json").write_text(
+        json.dumps(shipped | {"clips": [ready], "sources": {"ready": shipped["sources"]["ready"]}})
+    )
+    before = (out / ready["file"]).read_bytes()
+    name = "backhand_push_reach_00"
+    manifest = build_feasible(DEFAULT_MOTIONS, out, names=[name], keep=True)
+    assert (out / ready["file"]).read_bytes() == before
+    assert {c["name"]: c["build"] for c in manifest["clips"]} == {"ready": 1, name: 2}
+    assert set(manifest["sources"]) == {"ready", name} and manifest["build"] == 2
+    # The reaching push: its contact 0.22 m to the right of the authored push's (the feet where they are).
+    clip, authored = reach_stroke(name), load_clip(DEFAULT_MOTIONS / "backhand_push_00.npz")
+    side = clip.paddle_pos[clip.contact_frame][1] - authored.paddle_pos[authored.contact_frame][1]
+    assert side == pytest.approx(-0.22 - (-0.07), abs=0.02)  # the authored _00 is at -0.07

@@ -33,7 +33,9 @@ def _build(args: argparse.Namespace) -> int:
 def _feasible(args: argparse.Namespace) -> int:
     from training.motions.feasible import build_feasible  # MuJoCo's QP solver only for this command
 
-    manifest = build_feasible(args.source, args.out, args.only, args.jobs, log=lambda s: print(s, flush=True))
+    manifest = build_feasible(
+        args.source, args.out, args.only, args.jobs, log=lambda s: print(s, flush=True), keep=args.keep
+    )
     print(json.dumps(manifest["summary"], indent=1))
     print(f"build time {manifest['build_s']:.1f} s")
     return 0
@@ -98,6 +100,11 @@ def main(argv: list[str] | None = None) -> int:
     f.add_argument("--out", type=Path, default=DEFAULT_OUT.parent / "motions_feasible")
     f.add_argument("--only", nargs="*", help="clip names (default: every stroke clip)")
     f.add_argument("--jobs", type=int, default=2)
+    f.add_argument(
+        "--keep",
+        action="store_true",
+        help="keep the clips --out already has (not filtered again) and add only the sources it has not tried",
+    )
     f.set_defaults(run=_feasible)
     r = sub.add_parser("render", help="render a clip to a contact-sheet PNG and/or an animated GIF")
     r.add_argument("clip", type=Path)

@@ -2,7 +2,8 @@
 filter), and the inverse-dynamics gate it must pass.
 
 For each clip of presets/motions (the smash's from its re-authored template, `WHOLE_BODY_SMASH`: no
-authored smash stands), fastest pace first, the body (motor actuators, the QP at
+authored smash stands; beside them each other skill's reaching variations, `reach_template`), fastest pace
+first, the body (motor actuators, the QP at
 `TORQUE_FRACTION` of its torque limits, no external force) plays it in place from its first frame, then
 holds its last frame for `SETTLE_S`. The first pace at which the body stands, every step is solved
 within those limits, the feet stay within `MAX_SLIDE_M` and the body is at rest at the end is kept, and
@@ -40,7 +41,7 @@ from sim_backend.skill.motion_clip import FORMAT_VERSION, MotionClip, load_clip,
 from sim_backend.skill.reference import DEFAULT_MOTIONS
 from sim_backend.wbc.clip_play import ClipResult, play_clip
 from sim_backend.wbc.qp import InverseDynamicsQP, QPConfig
-from sim_backend.wbc.stance import FEASIBLE_GENERATOR, FEASIBLE_MOTIONS
+from sim_backend.wbc.stance import FEASIBLE_GENERATOR, FEASIBLE_MOTIONS, REACH_MARK
 from sim_backend.wbc.track import ClipKinematics, ClipTrack
 from sim_backend.world.body_world import build_body_world
 from sim_backend.world.dimensions import GRAVITY_MPS2
@@ -48,11 +49,11 @@ from sim_backend.world.humanoid import PlayerConfig, joint_ranges_rad
 from training.motions.build import LibraryEntry, build_clip
 from training.motions.kinematics import make_clip, player_model
 from training.motions.quality import clip_quality
-from training.motions.stroke_templates import WHOLE_BODY_SMASH
+from training.motions.stroke_templates import WHOLE_BODY_SMASH, reach_template
 from training.motions.strokes import plan_stroke, variations
 
 MANIFEST = "manifest.json"
-FILTER_VERSION = 2  # 2: the smash from WHOLE_BODY_SMASH
+FILTER_VERSION = 3  # 2: the smash from WHOLE_BODY_SMASH; 3: reaching variations
 PACES = (1.0, 0.95, 0.9, 0.85, 0.8, 0.75, 0.7, 0.65, 0.6, 0.55, 0.5)
 TORQUE_FRACTION = 0.8  # of the motors' limits (the issue's margin for playing a clip away from home)
 # The QP keeps each joint able to stop at its limit within this horizon (QPConfig.limit_horizon_s): short,
@@ -293,9 +294,31 @@ def whole_body_smash(name: str) -> MotionClip:
     )
 
 
+REACH = REACH_MARK  # in a reaching variation's name: forehand_drive_reach_NN
+REACH_GENERATOR = "training.motions.strokes (reach_template)"
+# Not the forehand drive: 3 of its 12 reaching variations stood under the filter (the wide ones' feet went soft),
+# and those returned 25 of 29 drill balls against its usual variations' 110 of 113 (session 22).
+REACH_SKILLS = ("forehand_push", "backhand_drive", "backhand_push")
+
+
+def reach_names() -> list[str]:
+    return [f"{sk}{REACH}{v.index:02d}" for sk in REACH_SKILLS for v in variations(sk, reach_template(sk))]
+
+
+def reach_stroke(name: str) -> MotionClip:
+    """The reaching variation `name` (`reach_names`) planned from its skill's `reach_template`."""
+    skill, index = name.split(REACH)
+    template = reach_template(skill)
+    v = next(v for v in variations(skill, template) if v.index == int(index))
+    return build_clip(LibraryEntry(name, REACH_GENERATOR, v.index, lambda pm: plan_stroke(pm, v, template)))
+
+
 def _filter_one(item: Path | str) -> tuple[str, MotionClip | None, dict]:
-    """Filter and gate one source: a clip file, or the name of a WHOLE_BODY_SMASH variation."""
-    clip = load_clip(item) if isinstance(item, Path) else whole_body_smash(item)
+    """Filter and gate one source: a clip file, or the name of a WHOLE_BODY_SMASH or reaching variation."""
+    if isinstance(item, Path):
+        clip = load_clip(item)
+    else:
+        clip = reach_stroke(item) if REACH in item else whole_body_smash(item)
     stem = item.stem if isinstance(item, Path) else item
     paces = PACES if clip.contact_frame >= 0 else (1.0,)
     out, attempts = filter_clip(clip, paces, ClipKinematics(clip.config))
@@ -315,10 +338,12 @@ def _logged(results, log):
 
 def build_feasible(src_dir: str | Path = DEFAULT_MOTIONS, out_dir: str | Path = FEASIBLE_MOTIONS,
                    names: Sequence[str] | None = None, jobs: int = 1,
-                   log: Callable[[str], None] = lambda s: None) -> dict:  # fmt: skip
+                   log: Callable[[str], None] = lambda s: None, keep: bool = False) -> dict:  # fmt: skip
     """Filter every stroke clip of `src_dir` (or `names`) and the ready stance, gate the results, and
     write the clips that pass with a manifest into `out_dir` (replaced as a whole, atomically). Clips that
-    no pace holds or that fail the gate are left out and listed. `jobs` processes share the clips."""
+    no pace holds or that fail the gate are left out and listed. `jobs` processes share the clips.
+    `keep`: the sources `out_dir`'s manifest already lists are not filtered again; its clips are kept as
+    they are (each listed entry says which build made it) and only the new sources are added."""
     src_dir, out_dir = Path(src_dir), Path(out_dir)
     paths = [
         pth
@@ -328,15 +353,19 @@ def build_feasible(src_dir: str | Path = DEFAULT_MOTIONS, out_dir: str | Path = 
     # The smash comes from its re-authored template, not from src_dir's authored clips.
     items: list[Path | str] = [pth for pth in paths if not pth.stem.startswith(SMASH + "_")]
     items += [v.name for v in variations(SMASH, WHOLE_BODY_SMASH)]
+    items += reach_names()
     if names:
         items = [
             it
             for it in items
             if (it.stem if isinstance(it, Path) else it) in set(names) or it == src_dir / "ready.npz"
         ]
+    before = json.loads((out_dir / MANIFEST).read_text()) if keep and (out_dir / MANIFEST).exists() else None
+    if before is not None:
+        items = [it for it in items if (it.stem if isinstance(it, Path) else it) not in before["sources"]]
     start = time.perf_counter()
     clips: dict[str, MotionClip] = {}
-    entries: dict[str, dict] = {}
+    entries: dict[str, dict] = dict(before["sources"]) if before is not None else {}
     with ProcessPoolExecutor(max(jobs, 1)) as pool:
         results = pool.map(_filter_one, items)
         done = [(stem, out, entry) for stem, out, entry in _logged(results, log)]
@@ -344,27 +373,34 @@ def build_feasible(src_dir: str | Path = DEFAULT_MOTIONS, out_dir: str | Path = 
         entries[stem] = entry
         if out is not None:
             clips[stem] = out
-    if "ready" not in clips:
+    kept = before["clips"] if before is not None else []
+    if "ready" not in clips and not any(c["name"] == "ready" for c in kept):
         raise RuntimeError(f"the ready stance did not hold under the filter; {out_dir} left untouched")
     staging = out_dir.parent / f".{out_dir.name}.staging-{os.getpid()}"
     shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir(parents=True)
     listed = []
+    for c in kept:
+        shutil.copy2(out_dir / c["file"], staging / c["file"])
+        listed.append({"build": before.get("build", 1)} | c)
+    build = before.get("build", 1) + 1 if before is not None else 1
     for name, clip in clips.items():
         path = save_clip(clip, staging / f"{name}.npz")
         e = entries[name]
         listed.append({"file": path.name, "name": name, "skill": clip.skill, "contact_frame": clip.contact_frame,
                        "frames": clip.n_frames, "pace": e["pace"], "contact_speed_mps": e.get("contact_speed_mps"),
-                       "sha256": hashlib.sha256(path.read_bytes()).hexdigest()})  # fmt: skip
+                       "sha256": hashlib.sha256(path.read_bytes()).hexdigest(), "build": build})  # fmt: skip
     manifest = {
         "format_version": FORMAT_VERSION,
-        "fps": float(next(iter(clips.values())).fps),
+        "fps": float(next(iter(clips.values())).fps) if clips else before["fps"],
+        "build": build,  # builds on this directory (`keep`); each clip says which made it
         "made_by": "python -m training.motions feasible",
         "player": {"handedness": PlayerConfig().handedness, "height_m": PlayerConfig().height_m},
         "versions": {pkg: version(pkg) for pkg in ("daqp", "mujoco", "numpy")},
         "filter_version": FILTER_VERSION,
         "source": str(src_dir.name),
         "smash_source": SMASH_GENERATOR,
+        "reach_source": REACH_GENERATOR,
         "paces": list(PACES),
         "torque_fraction": TORQUE_FRACTION,
         "limit_horizon_s": LIMIT_HORIZON_S,

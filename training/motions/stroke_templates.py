@@ -248,3 +248,21 @@ WHOLE_BODY_SMASH = replace(
     right_foot_m=(-0.25, -0.12),
     left_foot_m=(0.10, 0.10),
 )
+
+
+# Reaching variations, for the feasible library only (the authored library stays the learned stack's): each
+# skill's template with the contact further out to either side of where its stance puts it, the feet where
+# they are. The authored variations (+-0.07-0.08 m) leave 0.3-0.45 m between the forehand's and the
+# backhand's contact points, which the feet had to cover whenever a ball on one side was commanded the
+# other skill (docs/wbc.md, "Skill accuracy"); a human plays a backhand in front of the right hip or a
+# cramped forehand instead. Measured on the filter (session 22, nominal height, slow tempo): every one of
+# these stands except the wide forehand drive, contact 0.20-0.24 m beside the authored one.
+REACH_LATERAL_M = 0.22
+
+
+def reach_template(skill: str) -> StrokeTemplate:
+    """`skill`'s template for its reaching variations: the contact `REACH_LATERAL_M` to either side, at
+    the template's depth (each height and tempo)."""
+    return replace(
+        TEMPLATES[skill], lateral_offsets_m=(-REACH_LATERAL_M, REACH_LATERAL_M), depth_offsets_m=(0.0,)
+    )
