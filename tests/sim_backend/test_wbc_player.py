@@ -593,7 +593,7 @@ def test_a_commanded_skill_the_feet_cannot_reach_in_time_is_played_by_a_reaching
 ) -> None:
     """A low ball passing 0.3 m to the player's right (its forehand side), reachable in 0.55-0.75 s, when a step
     needs 0.9 s: the commanded backhand push's usual contacts are 0.05 m right of the stance or 0.09 m left,
-X
+    its reaching variations' 0.2 m right, so a reaching one leaves the least to the arm (0.13 m against 0.28).
     Played freely, the ball gets a forehand stroke and no reaching variation is even ranked."""
     from sim_backend.ballistics.flight import BallState
     from sim_backend.wbc.stance import is_reach
