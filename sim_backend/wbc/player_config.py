@@ -59,8 +59,8 @@ class WbcPlayerConfig:
     feasible: bool = True  # play the feasible library's strokes (presets/motions_feasible) where it has them
     # A commanded skill may be played by its reaching variations (the contact 0.22 m beside the usual one, the
     # feet where they are) where its usual stance is beyond the steps; never in free play. Drill, 900 balls
-    # (seeds 0-2): the commanded skill played 0.46 -> 0.57 of the strokes, skill accuracy 0.37 -> 0.45,
-    # returned 810 -> 794 (docs/wbc.md, "Reaching variations").
+    # (seeds 0-2): the commanded skill played 0.46 -> 0.58 of the strokes, skill accuracy 0.37 -> 0.46,
+    # returned 810 -> 800, falls 4 -> 5 (docs/wbc.md, "Reaching variations").
     reach: bool = True
     # Each stroke is played at the fastest of these paces whose aimed face lands on target within
     # `max_face_turn_deg` of the clip's own face at the contact (else at the one with the least miss plus
