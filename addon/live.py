@@ -194,7 +194,10 @@ class LiveSession:
         frame = self.job.frame
         if frame is not None and self.job.meta is not None:
             if self.view is None:
-                self.view = LiveView(self.scene, self.job.meta, frame)
+                # The rigs' rest from the match's first frame, not the latest: a first tick that comes late
+                # (a busy interface) would otherwise build them from a later pose, and the bake afterwards,
+                # from the recording's frame 0, would replace them.
+                self.view = LiveView(self.scene, self.job.meta, self.job.first)
             if self.view.shown == 0 or frame is not self._last:
                 self.view.apply(frame)
                 self._shown_at.append(time.monotonic())

@@ -184,9 +184,11 @@ class SimulationJob:
 class LiveJob(SimulationJob):
     """A live match in a child process (sim_backend.match.live): poses in through its stdin, frames out.
 
-    `poll()` keeps the latest frame (`frame`) and the recording's meta from the first (`meta`)."""
+    `poll()` keeps the latest frame (`frame`), and the first (`first`: at full precision, the recording's own
+    frame 0, from which a rig's rest is built) with the recording's meta (`meta`)."""
 
     frame: dict | None = None
+    first: dict | None = None
     meta: dict | None = None
     frames_seen: int = 0
     _mode: tuple[str, ...] = ("--live",)
@@ -212,6 +214,7 @@ class LiveJob(SimulationJob):
         frame = json.loads(rest)
         if "meta" in frame:
             self.meta = frame.pop("meta")
+            self.first = frame
         self.frame = frame
         self.frames_seen += 1
 

@@ -76,8 +76,14 @@ def test_a_live_match_is_shown_while_it_plays_then_recorded_and_baked(
     camera = np.array([-4.0, 0.0, 1.6])
     goal = np.array([x_plane, 0.95, 1.05])
     session.start()
-    shown_paddle, shown_pelvis = [], []
     started = time.monotonic()
+    # A busy interface: its first tick comes after the child has sent several frames (the rigs' rest must
+    # still come from the match's first frame, or the bake afterwards replaces the rigs).
+    while session.job.frames_seen < 5:
+        assert time.monotonic() - started < 120, "the live match sent no frames"
+        session.job.poll()
+        time.sleep(0.01)
+    shown_paddle, shown_pelvis = [], []
     result = {"RUNNING_MODAL"}
     while result == {"RUNNING_MODAL"}:
         assert time.monotonic() - started < 120, "the live match did not end"
