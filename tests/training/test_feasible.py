@@ -125,7 +125,9 @@ def test_a_build_that_keeps_the_library_adds_only_the_new_sources(tmp_path) -> N
     ready = next(c for c in shipped["clips"] if c["name"] == "ready")
     shutil.copy2(FEASIBLE_MOTIONS / ready["file"], out / ready["file"])
     (out / "manifest.json").write_text(
-        json.dumps(shipped | {"clips": [ready], "sources": {"ready": shipped["sources"]["ready"]}, "build": 1})
+        json.dumps(
+            shipped | {"clips": [ready], "sources": {"ready": shipped["sources"]["ready"]}, "build": 1}
+        )
     )
     before = (out / ready["file"]).read_bytes()
     name = "backhand_push_reach_00"
