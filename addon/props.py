@@ -310,8 +310,9 @@ class TTS_Shot(bpy.types.PropertyGroup):
     )
     spin: EnumProperty(
         name="Spin",
-        description="The spin the racket brushes onto the ball (floating paddles): the stroke's own, topspin, "
-        "backspin or sidespin",
+        description="The spin the racket gives the ball: the stroke's own, topspin, backspin or sidespin (a floating "
+        "paddle brushes it on; a humanoid on the whole-body controller turns its face to give it where a face "
+        "that lands does, else plays without and says so)",
         items=(
             ("NONE", "Own spin", "Whatever the stroke's face and swing give"),
             ("top", "Topspin", "The racket brushes up the back of the ball: it dips and kicks forward"),

@@ -48,6 +48,25 @@ def brush_vector(spin: str, v_out: Vec) -> Vec | None:
     raise ValueError(f"unknown spin {spin!r}; known: top, back, side (or none)")
 
 
+def has_spin(spin: str, vel: Vec, ball_spin: Vec, min_rad_s: float = 20.0) -> bool:
+    """Whether a ball flying at `vel` with `ball_spin` (rad/s, world) has the spin class `spin` by at least
+    `min_rad_s`: topspin, the ball's top turning the way it flies ((spin x up) . flight > 0); backspin, the
+    other way; sidespin, about the vertical the way a brush to the flight's left turns it (spin z < 0)."""
+    if not spin:
+        return True
+    h = math.hypot(vel[0], vel[1])
+    if spin == "side":
+        return ball_spin[2] <= -min_rad_s
+    if h < 1e-9:
+        return False
+    top = (ball_spin[1] * vel[0] - ball_spin[0] * vel[1]) / h  # (spin x z) . flight direction
+    if spin == "top":
+        return top >= min_rad_s
+    if spin == "back":
+        return top <= -min_rad_s
+    raise ValueError(f"unknown spin {spin!r}; known: top, back, side (or none)")
+
+
 # A humanoid's serve swings are drives and pushes, fast and flat: they clear the net by less.
 SERVE_MIN_NET_CLEARANCE_M = 0.02
 
@@ -242,13 +261,17 @@ class RacketPlanner:
             at_hit.t_s, at_hit, impact, (target[0], target[1]), (land.pos[0], land.pos[1]), clearance
         )
 
+    def struck(self, at_hit: BallState, normal: Vec, racket_vel: Vec) -> Impact:
+        """The ball's velocity and spin off a racket with `normal` moving at `racket_vel`."""
+        return hit(at_hit.vel, at_hit.spin, normal, racket_vel, self.physics.paddle_restitution,
+                   self.physics.paddle_friction)  # fmt: skip
+
     def struck_landing(
         self, at_hit: BallState, normal: Vec, racket_vel: Vec
     ) -> tuple[BallState | None, float]:
         """Where the ball `at_hit`, struck by a racket with `normal` moving at `racket_vel`, first comes down
         to table height (None: never) and its clearance over the net on the way (`landing`)."""
-        imp = hit(at_hit.vel, at_hit.spin, normal, racket_vel, self.physics.paddle_restitution,
-                  self.physics.paddle_friction)  # fmt: skip
+        imp = self.struck(at_hit, normal, racket_vel)
         return landing(BallState(at_hit.t_s, at_hit.pos, imp.vel_out, imp.spin_out), aero=self.aero)
 
     def face_for_swing(

@@ -174,11 +174,12 @@ class HumanoidRuntime:
     ) -> bool:  # fmt: skip
         """Pick and schedule a stroke (False: no controller, or no stroke reaches the ball). A directed shot's
         `speed` sets the whole-body controller's swing paces (its `speed`) and `arc_m` the clearance its aimed
-        faces must give; the learned tracker plays its clips at their own pace and aim; neither brushes a spin."""
+        faces must give, `spin` the spin they must give (where one that lands does); the learned tracker plays
+        its clips at their own pace and aim."""
         if self.controller is None:
             return False
         if hasattr(self.controller, "speed"):
-            self.controller.speed, self.controller.arc_m = speed, arc_m
+            self.controller.speed, self.controller.arc_m, self.controller.spin = speed, arc_m, spin
         self._take_up(ball.t_s)
         return self.controller.plan(ball, bounced, target_xy, skill, ball.t_s)
 

@@ -9,6 +9,7 @@ import math
 import numpy as np
 
 from sim_backend.ballistics.flight import BallState
+from sim_backend.ballistics.planner import has_spin
 from sim_backend.wbc.qp import skew
 from sim_backend.wbc.track import rotation_vector
 from sim_backend.world.dimensions import TABLE
@@ -84,10 +85,14 @@ def in_safe_court(xy, far_sign: float, margin_m: float = SAFE_MARGIN_M) -> bool:
     return margin_m + 0.2 <= x <= TABLE.length_m / 2 - margin_m and abs(xy[1]) <= TABLE.width_m / 2 - margin_m
 
 
+def _out(imp) -> tuple:
+    return imp.vel_out, imp.spin_out
+
+
 def face_for_stroke(planner, at: BallState, swing: np.ndarray, target_xy, toward: np.ndarray,
                     plans: list[tuple[np.ndarray, np.ndarray]], tolerance_m: float = 0.15,
                     turn_cost_m_per_rad: float = 1.0, max_turn_rad: float = math.pi,
-                    min_clearance_m: float = 0.0) -> tuple[np.ndarray, float]:  # fmt: skip
+                    min_clearance_m: float = 0.0, spin: str = "") -> tuple[np.ndarray, float]:  # fmt: skip
     """The face normal (toward the ball) that sends `at` to the far half with a racket moving at `swing`,
     as near the target as a face near the clip's own allows, and the landing miss.
 
@@ -96,7 +101,8 @@ def face_for_stroke(planner, at: BallState, swing: np.ndarray, target_xy, toward
     their normal is nearest the swing's; and aimed, from the clip's face, at the points of the target's
     line `DEEP_AIMS_M` beyond the net that are deeper than it (a drive's swing sends a ball deep: its face
     would have to turn 60-90 degrees to land it short, and that turn is what the body falls over). Faces landing outside the
-    safe court (`in_safe_court`) or turned more than `max_turn_rad` from the clip's are refused; of the
+    safe court (`in_safe_court`), turned more than `max_turn_rad` from the clip's or (a directed shot's `spin`)
+    sending the ball without that spin (`has_spin`) are refused; of the
     rest the least miss beyond `tolerance_m` plus `turn_cost_m_per_rad` x the turn wins. None found: the
     clip's face and an infinite miss."""
     toward = np.asarray(toward, float)
@@ -109,6 +115,8 @@ def face_for_stroke(planner, at: BallState, swing: np.ndarray, target_xy, toward
         nonlocal best, best_cost
         land = landing_xy(planner, at, swing, n, min_clearance_m)
         if land is None or not in_safe_court(land, far):
+            return False
+        if spin and not has_spin(spin, *_out(planner.struck(at, tuple(n), tuple(swing)))):
             return False
         miss = float(np.hypot(land[0] - target[0], land[1] - target[1]))
         turn = math.acos(float(np.clip(abs(n @ toward), -1.0, 1.0)))

@@ -30,15 +30,19 @@ class StepTiming:
         """The weight shift before the `k`-th step (0: the first) of one change of stance."""
         return self.shift_s if k == 0 or self.next_shift_s is None else self.next_shift_s
 
-    def fit(self, available_s: float) -> int:
-        """How many steps one after another fit in `available_s` (the settle after the last included)."""
-        t = available_s - self.settle_s
+    def fit(self, t_start_s, t_done_s):
+        """How many steps one after another, from `t_start_s`, land by `t_done_s - settle_s` (floats, or
+        arrays of `t_done_s`: an array of counts)."""
+        t = np.asarray(t_done_s, float) - self.settle_s - t_start_s
         first = self.shift_s + self.swing_s
         if self.next_shift_s is None:
-            return max(int(np.floor(t / first + 1e-9)), 0)
-        if t < first - 1e-9:
-            return 0
-        return 1 + int(np.floor((t - first) / (self.next_shift_s + self.swing_s) + 1e-9))
+            n = np.floor(t / first + 1e-9)
+        else:
+            n = np.where(
+                t < first - 1e-9, 0.0, 1.0 + np.floor((t - first) / (self.next_shift_s + self.swing_s) + 1e-9)
+            )
+        n = np.maximum(n, 0).astype(int)
+        return int(n) if n.ndim == 0 else n
 
 
 @dataclass(frozen=True)

@@ -106,6 +106,9 @@ class WholeBodyPlayer:
         self.events: list[str] = []
         self.speed = ""  # the directed shot's speed class (sim_backend.strategy.base.SPEED_CLASSES)
         self.arc_m = 0.0  # and its arc: faces whose ball clears the net by less are refused
+        self.spin = (
+            ""  # and its spin (top, back, side): faces that do not give it are refused, where one lands
+        )
         self.serve_plan = None
         self._data: mujoco.MjData | None = None
         self._t = 0.0  # the time of the last reset or step
@@ -229,7 +232,11 @@ class WholeBodyPlayer:
         if found is None:
             return False
         gave_way = self.chooser.gave_way_m
-        self._play(found.choice, target_xy, now_s, data)
+        self._play(found.choice, target_xy, now_s, data, spin=self.spin)
+        if self.spin and not math.isfinite(self.segment.aim_miss_m):
+            self.events.append(f"t={now_s:.3f}: no face of the {found.choice.skill} chosen gives {self.spin}spin "
+                               "and lands; played without")  # fmt: skip
+            self._play(found.choice, target_xy, now_s, data)
         if not math.isfinite(self.segment.aim_miss_m):
             # No face of this stroke lands the ball: the next strokes in the chooser's order (the
             # commanded skill's other variations, then the ball's own skill), the first whose face does.
@@ -265,7 +272,7 @@ class WholeBodyPlayer:
         return seg.choice.skill, seg.why_other
 
     def _play(self, choice: StrokeChoice, target_xy, now_s: float, data: mujoco.MjData,
-              normal: np.ndarray | None = None, block: bool = False) -> None:  # fmt: skip
+              normal: np.ndarray | None = None, block: bool = False, spin: str = "") -> None:  # fmt: skip
         """Schedule `choice`: steps toward its stance, the clip placed, the contact window aimed (with the
         face `normal`, toward the ball, when given: a serve's)."""
         stroke = choice.stroke
@@ -297,7 +304,8 @@ class WholeBodyPlayer:
             seg = Segment(tr, choice.t_contact_s - stroke.contact_s / pace, choice.yaw, shift, offset, choice=choice,
                           t_contact_s=choice.t_contact_s, n_steps=len(self.steps), clip_feet=first.feet_pos,
                           slow_from_s=choice.t_contact_s + self.cfg.weights.contact_after_s,
-                          slow=self.cfg.follow_through_pace * (1.0 if scale == 1.0 else self.cfg.block_follow), swing_scale=scale)  # fmt: skip
+                          slow=self.cfg.follow_through_pace * (1.0 if scale == 1.0 else self.cfg.block_follow), swing_scale=scale,
+                          spin=spin)  # fmt: skip
             self._aim(seg, choice, target_xy, normal, starts)
             turn = float(np.linalg.norm(rotation_vector(seg.face_turn)))
             over = seg.aim_miss_m if seg.aim_miss_m > self.cfg.face_tolerance_m else 0.0
@@ -333,7 +341,7 @@ class WholeBodyPlayer:
             plans = starts if starts is not None else self._face_starts(at, target_xy)
             n, miss = face_for_stroke(self.planner, at, swing, target_xy, toward, plans,
                                       self.cfg.face_tolerance_m, self.cfg.face_turn_cost_m_per_rad,
-                                      math.radians(self.cfg.face_turn_limit_deg), self.arc_m)  # fmt: skip
+                                      math.radians(self.cfg.face_turn_limit_deg), self.arc_m, seg.spin)  # fmt: skip
         seg.aim_face(at.pos, np.asarray(n, float), miss)
 
     def act(self, t_s: float, data: mujoco.MjData, paddle=None) -> StepLog:

@@ -82,7 +82,7 @@ def reaim(player, t_s: float, data: mujoco.MjData, seg: Segment) -> None:
         return
     n, miss = face_for_stroke(player.planner, at, v, target, seg.aim_normal, player._face_starts(at, target),
                               player.cfg.face_tolerance_m, player.cfg.face_turn_cost_m_per_rad,
-                              math.radians(player.cfg.reaim_turn_deg), player.arc_m)  # fmt: skip
+                              math.radians(player.cfg.reaim_turn_deg), player.arc_m, seg.spin)  # fmt: skip
     if not math.isfinite(miss):
         n, miss = rescue_face(player, at, v, target, seg.aim_normal)
     if not math.isfinite(miss):

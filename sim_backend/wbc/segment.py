@@ -41,6 +41,7 @@ class Segment:
     reaim: bool = False  # aim the face again from a rollout of the body shortly before the contact
     predicted_vel: np.ndarray | None = None  # the rollout's paddle velocity at the contact step
     why_other: str | None = None  # why the stroke is not of the commanded skill (None: it is, or none was)
+    spin: str = ""  # the spin its face was aimed to give (a directed shot's; "" none)
 
     def aim_face(self, ball_pos, n: np.ndarray, miss_m: float) -> None:
         """Aim the contact at the face normal `n` (toward the ball at `ball_pos`): the paddle's centre where that

@@ -129,7 +129,7 @@ def reach_steps(feet_now: np.ndarray, feet_goal: np.ndarray, t_start_s: float, t
     move = (feet_goal - feet_now)[:, 0:2].mean(axis=0)
     lead = feet_now[:, 0:2] @ move  # how far each foot is along the move
     first = 1 if lead[1] > lead[0] else 0
-    fit = timing.fit(t_done_s - t_start_s)
+    fit = timing.fit(t_start_s, t_done_s)
     where = feet_now.copy()
     steps: list[FootStep] = []
     t = t_start_s
@@ -169,7 +169,7 @@ def reach_ends(feet_now: np.ndarray, goals: np.ndarray, t_start_s: float, t_done
     move = (goal - now).mean(axis=1)  # (n, 2)
     lead = move @ now.T  # (n, 2): how far each foot is along the move
     first = (lead[:, 1] > lead[:, 0]).astype(int)  # the lead foot (the right one on a tie)
-    fit = np.array([timing.fit(float(a)) for a in np.asarray(t_done_s, float) - t_start_s])
+    fit = timing.fit(t_start_s, t_done_s)
     left = np.array([-np.sin(facing_yaw), np.cos(facing_yaw)])
     ahead = np.array([np.cos(facing_yaw), np.sin(facing_yaw)])
     rows = np.arange(n)

@@ -588,6 +588,58 @@ def test_a_directed_shots_arc_refuses_faces_that_pass_the_net_lower(library) -> 
     assert got >= asked
 
 
+def test_a_directed_shots_spin_refuses_faces_that_do_not_give_it(library) -> None:
+    """Asked for a spin, the player's aimed face sends the ball with it (by the racket model, checked with
+    `has_spin` on the outgoing ball); where no face of the stroke gives it and lands, it says so and plays
+    the stroke without (the ball's spin from that stroke is whatever its swing gives)."""
+    from sim_backend.ballistics.flight import BallState
+    from sim_backend.ballistics.launcher import BallLauncher, LaunchSpec
+    from sim_backend.ballistics.planner import has_spin
+
+    player, d = _ready_player(library)
+    given = {}
+    for seed in range(3):
+        shot = BallLauncher(0, LaunchSpec(), BallPhysics()).sample(np.random.default_rng(seed))
+        ball = BallState(0.0, shot.pos, shot.vel, shot.spin)
+        for spin in ("top", "back", "side"):
+            player.reset(0.0, d)
+            player.events.clear()
+            player.spin = spin
+            assert player.plan(ball, False, (0.8, 0.0), None, 0.0, d)
+            seg = player.segment
+            swing = seg.at_contact.paddle_vel * seg.swing_scale
+            out = player.planner.struck(seg.choice.ball_at_contact(), tuple(seg.aim_normal), tuple(swing))
+            if seg.spin:  # aimed with the spin
+                assert np.isfinite(seg.aim_miss_m) and has_spin(spin, out.vel_out, out.spin_out)
+            else:
+                assert any("gives " + spin + "spin" in e for e in player.events), player.events
+            given[(seed, spin)] = bool(seg.spin)
+    print(f"[test_wbc_player] spin given: {given}")
+    assert sum(given.values()) >= 3  # most asks are met: each of these balls has a face for some spin
+
+
+def test_spin_classes_by_the_balls_flight_and_a_brush_to_the_left_spins_it_about_minus_z() -> None:
+    from sim_backend.ballistics.planner import brush_vector, has_spin
+    from sim_backend.ballistics.racket import hit
+
+    # Flying +x, spinning about +y: the top moves forward, topspin; -x with +y: backspin (its top moves +x).
+    assert has_spin("top", (5.0, 0.0, 0.0), (0.0, 30.0, 0.0)) and not has_spin(
+        "back", (5.0, 0.0, 0.0), (0.0, 30.0, 0.0)
+    )
+    assert has_spin("back", (-5.0, 0.0, 0.0), (0.0, 30.0, 0.0)) and not has_spin(
+        "top", (5.0, 0.0, 0.0), (0.0, 10.0, 0.0)
+    )
+    # A racket brushing a ball to the flight's left (the planner's sidespin), flying either way: spin about -z.
+    for vx in (4.0, -4.0):
+        v_out = (vx, 0.0, 1.0)
+        n = (np.sign(vx), 0.0, 0.0)  # the face toward the incoming ball (it comes from where it is sent)
+        brush = np.array(brush_vector("side", v_out))
+        imp = hit(
+            (-vx, 0.0, 0.0), (0.0, 0.0, 0.0), n, tuple(np.array([0.5 * vx, 0.0, 0.0]) + brush), 0.9, 0.5
+        )
+        assert imp.spin_out[2] < -20.0 and has_spin("side", imp.vel_out, imp.spin_out)
+
+
 def test_a_commanded_skill_the_feet_cannot_reach_in_time_is_played_by_a_reaching_variation_never_free_play(
     library,
 ) -> None:
