@@ -113,11 +113,15 @@ class Strategies:
 
 def hit_detail(player, shot: Shot, place: int | None) -> dict:
     """What a hit event adds about its shot: the shot list's place (None: not from the list), the skill the
-    player played (a player that does not say plays the one asked for) and, where it is another, why."""
+    player played (a player that does not say plays the one asked for) and, where it is another, why; where
+    the shot's spin was not aimed for, why."""
     played, why = player.played_skill() if hasattr(player, "played_skill") else (shot.skill, None)
     out: dict = {"shot": place, "played": played or shot.skill}
     if why:
         out["why"] = why
+    missed = player.missed_spin() if shot.spin and hasattr(player, "missed_spin") else None
+    if missed:
+        out["spin_missed"] = missed  # the shot's spin was not aimed for, and why
     return out
 
 

@@ -87,5 +87,7 @@ def shot_report(events: Sequence[dict], shots: Sequence) -> list[ShotResult]:
             text, status = f"played as planned; {landed}", AS_PLANNED
         else:
             text, status = f"played, but {landed}", OFF_TABLE
+        if hit.get("spin_missed"):
+            text += f"; without the {shot.spin}spin asked ({hit['spin_missed']})"
         out.append(ShotResult(place, status, f"t = {hit['t']:.2f} s: {text}", played, error))
     return out

@@ -17,6 +17,7 @@ from sim_backend.ballistics.planner import RacketPlanner
 from sim_backend.io.recording import PlayerInfo
 from sim_backend.players.floating import PaddleCommand
 from sim_backend.settings import PlayerSpec
+from sim_backend.skill.catalog import skill_words
 from sim_backend.world.body_world import (
     FALL_PELVIS_Z_M,
     MAX_BODY_SPEED,
@@ -158,6 +159,15 @@ class HumanoidRuntime:
 
     def frames_ahead(self, t: float) -> int:
         return 1
+
+    def missed_spin(self) -> str | None:
+        """Where a directed shot asked a spin that the stroke playing now was not aimed to give: why (None:
+        it was, none was asked, or a controller that does not aim for spin)."""
+        c = self.controller
+        seg = getattr(c, "segment", None)
+        if not getattr(c, "spin", "") or seg is None or seg.choice is None or seg.spin:
+            return None
+        return f"no face of the {skill_words(seg.choice.skill)} gives it and lands"
 
     def played_skill(self) -> tuple[str | None, str | None]:
         """The skill of the stroke the controller plays now and, where it is not the one asked for, why

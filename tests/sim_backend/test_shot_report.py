@@ -99,3 +99,42 @@ def test_a_simulated_match_reports_its_listed_shots_where_they_landed():
             assert result.status == OFF_TABLE
     assert all(r.status == NOT_PLAYED for r in report[len(hits) :])
     assert sum(r.status == AS_PLANNED for r in report) >= 4
+
+
+def test_a_shot_whose_spin_was_not_aimed_for_says_so_and_why():
+    from types import SimpleNamespace
+
+    from sim_backend.match.loop import hit_detail
+    from sim_backend.players.humanoid import HumanoidRuntime
+
+    shots = (
+        Shot("forehand_push", (0.6, 0.0), 0, spin="top"),
+        Shot("forehand_drive", (0.9, 0.3), 0, spin="top"),
+    )
+    # The whole-body player aimed the push's face without the topspin (none gives it), the drive's with it.
+    push = SimpleNamespace(
+        spin="top", segment=SimpleNamespace(choice=SimpleNamespace(skill="forehand_push"), spin="")
+    )
+    drive = SimpleNamespace(
+        spin="top", segment=SimpleNamespace(choice=SimpleNamespace(skill="forehand_drive"), spin="top")
+    )
+    runtime = HumanoidRuntime.__new__(HumanoidRuntime)
+    runtime.controller = push
+    missed = HumanoidRuntime.missed_spin(runtime)
+    assert missed == "no face of the forehand push gives it and lands"
+    runtime.controller = drive
+    assert HumanoidRuntime.missed_spin(runtime) is None
+    player = SimpleNamespace(played_skill=lambda: ("forehand_push", None), missed_spin=lambda: missed)
+    assert hit_detail(player, shots[0], 0) == {"shot": 0, "played": "forehand_push", "spin_missed": missed}
+    assert "spin_missed" not in hit_detail(player, Shot("forehand_push", (0.6, 0.0), 0), 0)  # no spin asked
+    events = [
+        {"t": 0.0, "kind": "serve", "player": 1},
+        _hit(1.0, 0, "forehand_push", (0.6, 0.0), 0) | {"spin_missed": missed},
+        {"t": 1.4, "kind": "bounce", "side": 1, "pos": [0.6, 0.0, 0.78]},
+        _hit(2.0, 0, "forehand_drive", (0.9, 0.3), 1),
+        {"t": 2.4, "kind": "bounce", "side": 1, "pos": [0.9, 0.3, 0.78]},
+    ]
+    r = shot_report(events, shots)
+    assert [x.status for x in r] == [AS_PLANNED, AS_PLANNED]
+    assert r[0].text.endswith("without the topspin asked (no face of the forehand push gives it and lands)")
+    assert "without" not in r[1].text
