@@ -106,9 +106,7 @@ class WholeBodyPlayer:
         self.events: list[str] = []
         self.speed = ""  # the directed shot's speed class (sim_backend.strategy.base.SPEED_CLASSES)
         self.arc_m = 0.0  # and its arc: faces whose ball clears the net by less are refused
-        self.spin = (
-            ""  # and its spin (top, back, side): faces that do not give it are refused, where one lands
-        )
+        self.spin = ""  # and its spin (top, back, side): faces not giving it refused, where one lands
         self.serve_plan = None
         self._data: mujoco.MjData | None = None
         self._t = 0.0  # the time of the last reset or step
