@@ -85,10 +85,6 @@ def in_safe_court(xy, far_sign: float, margin_m: float = SAFE_MARGIN_M) -> bool:
     return margin_m + 0.2 <= x <= TABLE.length_m / 2 - margin_m and abs(xy[1]) <= TABLE.width_m / 2 - margin_m
 
 
-def _out(imp) -> tuple:
-    return imp.vel_out, imp.spin_out
-
-
 def face_for_stroke(planner, at: BallState, swing: np.ndarray, target_xy, toward: np.ndarray,
                     plans: list[tuple[np.ndarray, np.ndarray]], tolerance_m: float = 0.15,
                     turn_cost_m_per_rad: float = 1.0, max_turn_rad: float = math.pi,
@@ -116,8 +112,10 @@ def face_for_stroke(planner, at: BallState, swing: np.ndarray, target_xy, toward
         land = landing_xy(planner, at, swing, n, min_clearance_m)
         if land is None or not in_safe_court(land, far):
             return False
-        if spin and not has_spin(spin, *_out(planner.struck(at, tuple(n), tuple(swing)))):
-            return False
+        if spin:
+            out = planner.struck(at, tuple(n), tuple(swing))
+            if not has_spin(spin, out.vel_out, out.spin_out):
+                return False
         miss = float(np.hypot(land[0] - target[0], land[1] - target[1]))
         turn = math.acos(float(np.clip(abs(n @ toward), -1.0, 1.0)))
         if turn > max_turn_rad:

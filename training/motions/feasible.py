@@ -294,7 +294,6 @@ def whole_body_smash(name: str) -> MotionClip:
     )
 
 
-REACH = REACH_MARK  # in a reaching variation's name: forehand_drive_reach_NN
 REACH_GENERATOR = "training.motions.strokes (reach_template)"
 # Not the forehand drive: 3 of its 12 reaching variations stood under the filter (the wide ones' feet went soft),
 # and those returned 25 of 29 drill balls against its usual variations' 110 of 113 (session 22).
@@ -302,12 +301,14 @@ REACH_SKILLS = ("forehand_push", "backhand_drive", "backhand_push")
 
 
 def reach_names() -> list[str]:
-    return [f"{sk}{REACH}{v.index:02d}" for sk in REACH_SKILLS for v in variations(sk, reach_template(sk))]
+    return [
+        f"{sk}{REACH_MARK}{v.index:02d}" for sk in REACH_SKILLS for v in variations(sk, reach_template(sk))
+    ]
 
 
 def reach_stroke(name: str) -> MotionClip:
     """The reaching variation `name` (`reach_names`) planned from its skill's `reach_template`."""
-    skill, index = name.split(REACH)
+    skill, index = name.split(REACH_MARK)
     template = reach_template(skill)
     v = next(v for v in variations(skill, template) if v.index == int(index))
     return build_clip(LibraryEntry(name, REACH_GENERATOR, v.index, lambda pm: plan_stroke(pm, v, template)))
@@ -318,7 +319,7 @@ def _filter_one(item: Path | str) -> tuple[str, MotionClip | None, dict]:
     if isinstance(item, Path):
         clip = load_clip(item)
     else:
-        clip = reach_stroke(item) if REACH in item else whole_body_smash(item)
+        clip = reach_stroke(item) if REACH_MARK in item else whole_body_smash(item)
     stem = item.stem if isinstance(item, Path) else item
     paces = PACES if clip.contact_frame >= 0 else (1.0,)
     out, attempts = filter_clip(clip, paces, ClipKinematics(clip.config))
