@@ -3,9 +3,9 @@ instants, the one whose stance the feet can reach in the time (sim_backend.wbc.s
 the steps cannot do (the stance residual, which the arm must reach) is smallest; then the foot travel,
 the contact-height mismatch (the clips keep their contact height) and a late start.
 
-The reaching variations (the contact 0.22 m beside the skill's usual one) are there for a commanded skill
-whose usual stance the feet cannot reach in time: they are tried only for the skill asked for, never for
-the skill the ball suits (free play, or giving way), where the feet get there.
+The reaching variations (the contact 0.22 m beside the skill's usual one; `WbcPlayerConfig.reach`, off by
+default) are there for a commanded skill whose usual stance the feet cannot reach in time: they are tried
+only for the skill asked for, never for the skill the ball suits (no skill asked, or giving way).
 """
 
 from __future__ import annotations
@@ -44,12 +44,13 @@ class StanceChoice:
 class StanceChooser:
     def __init__(self, control: BallControl, feet0: dict[int, np.ndarray], timing: StepTiming,
                  steps_before_contact_s: float, costs: ChoiceCosts = ChoiceCosts(),
-                 forward_limit: dict[int, float] | None = None, reaching: set[int] | None = None) -> None:  # fmt: skip
+                 forward_limit: dict[int, float] | None = None,
+                 reaching: dict[str, list] | None = None) -> None:  # fmt: skip
         """`feet0[id(stroke)]`: (2, 3) the stroke clip's soles at its first frame, clip frame.
         `forward_limit[id(stroke)]`: how far toward the net (m, along the facing) the stroke's clip may be
         placed (the player holds it back there, and the arm reaches the rest); the chooser counts what is
         held back as stance the feet cannot reach.
-        `reaching`: the ids of the reaching variations (tried only for a commanded skill)."""
+        `reaching[skill]`: its reaching variations, tried (after its usual ones) only when it is commanded."""
         self.control = control
         self.feet0 = feet0
         self.timing = timing
@@ -59,7 +60,7 @@ class StanceChooser:
         self.gave_way_m: float | None = None
         self.costs = costs
         self.forward_limit = forward_limit or {}
-        self.reaching = reaching or set()
+        self.reaching = reaching or {}
 
     def _ranked(self, states: Sequence[BallState], now_s: float, facing_yaw: float, feet_now: np.ndarray,
                 t_free_s: float, skill: str | None, lateral_sign: float, body_xy) -> list[StanceChoice]:  # fmt: skip
@@ -74,9 +75,7 @@ class StanceChooser:
         for s in states[:: k.state_stride]:
             b = np.asarray(s.pos, float)
             sk = skill or choose_skill(rot.T @ (b - body), lateral_sign)
-            for stroke in self.control.library.strokes[sk]:
-                if skill is None and id(stroke) in self.reaching:
-                    continue
+            for stroke in self.control.library.strokes[sk] + (self.reaching.get(sk, []) if skill else []):
                 lead = s.t_s - now_s - stroke.contact_s
                 if lead < -limits.max_late_s:
                     continue

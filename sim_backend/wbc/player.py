@@ -69,8 +69,14 @@ class WholeBodyPlayer:
         self.library = paced_library(
             whole_body_library(library) if config.feasible else library, dict(config.paces)
         )
-        if not config.reach:
-            self.library = without_reach(self.library)
+        # The reaching variations only for the chooser, for a commanded skill: everything else (serves, speed bounds)
+        # plays the usual strokes, so free play is what it was without them.
+        reach = (
+            {sk: [st for st in ss if is_reach(st)] for sk, ss in self.library.strokes.items()}
+            if config.reach
+            else {}
+        )
+        self.library = without_reach(self.library)
         self.control = BallControl(self.library, physics, config.limits)
         self.planner = self.control.planner
         self.lateral_sign = -1.0 if library.config.handedness == "left" else 1.0
@@ -87,15 +93,15 @@ class WholeBodyPlayer:
         self.home_rot = ready0.feet_rot  # flat, facing the net: a swing foot's
         self.root_from_feet = ready0.qpos[0:3] - ready0.feet_pos.mean(axis=0)
         self.forward_limit = dict(config.max_forward_shift_m)
-        feet0 = {id(st): self.track(st).feet_pos[0] for ss in self.library.strokes.values() for st in ss}
+        feet0 = {id(st): self.track(st).feet_pos[0] for ss in [*self.library.strokes.values(), *reach.values()]
+                 for st in ss}  # fmt: skip
         held = {}
         if config.choose_for_forward_limit:
             for sk, limit in self.forward_limit.items():
                 for st in self.library.strokes.get(sk, []):
                     held[id(st)] = limit - float(authored_shift(st)[0])
-        reaching = {id(st) for ss in self.library.strokes.values() for st in ss if is_reach(st)}
         self.chooser = StanceChooser(self.control, feet0, config.timing, config.steps_before_contact_s,
-                                     forward_limit=held, reaching=reaching)  # fmt: skip
+                                     forward_limit=held, reaching=reach)  # fmt: skip
         self.segment: Segment | None = None
         self.steps: list[FootStep] = []
         self.balance: BalancePlan | None = None

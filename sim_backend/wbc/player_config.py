@@ -58,10 +58,12 @@ class WbcPlayerConfig:
     weights: T.TaskWeights = T.TaskWeights(contact_before_s=0.5, paddle_spin=0.1)
     feasible: bool = True  # play the feasible library's strokes (presets/motions_feasible) where it has them
     # A commanded skill may be played by its reaching variations (the contact 0.22 m beside the usual one, the
-    # feet where they are) where its usual stance is beyond the steps; never in free play. Drill, 900 balls
-    # (seeds 0-2): the commanded skill played 0.46 -> 0.58 of the strokes, skill accuracy 0.37 -> 0.46,
-    # returned 810 -> 800, falls 4 -> 5 (docs/wbc.md, "Reaching variations").
-    reach: bool = True
+    # feet where they are) where its usual stance is beyond the steps. Drill, 900 balls (seeds 0-2): the
+    # commanded skill played 0.46 -> 0.58 of the strokes, skill accuracy 0.37 -> 0.46, returned 810 -> 800,
+    # hard balls 93 -> 99 of 150; but every stroke of a match has a commanded skill, and humanoid rallies were
+    # shorter with them (17.8 +/- 3.6 against 20.9 +/- 3.1 returns, seeds 51-52): off by default
+    # (docs/wbc.md, "Reaching variations").
+    reach: bool = False
     # Each stroke is played at the fastest of these paces whose aimed face lands on target within
     # `max_face_turn_deg` of the clip's own face at the contact (else at the one with the least miss plus
     # `face_turn_cost_m_per_rad` x turn): a fast swing aimed at a short target needs a glancing face far

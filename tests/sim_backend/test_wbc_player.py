@@ -640,17 +640,19 @@ def test_spin_classes_by_the_balls_flight_and_a_brush_to_the_left_spins_it_about
         assert imp.spin_out[2] < -20.0 and has_spin("side", imp.vel_out, imp.spin_out)
 
 
-def test_a_commanded_skill_the_feet_cannot_reach_in_time_is_played_by_a_reaching_variation_never_free_play(
+def test_a_commanded_skill_the_feet_cannot_reach_in_time_can_be_played_by_a_reaching_variation(
     library,
 ) -> None:
     """A low ball passing 0.3 m to the player's right (its forehand side), reachable in 0.55-0.75 s, when a step
     needs 0.9 s: the commanded backhand push's usual contacts are 0.05 m right of the stance or 0.09 m left,
     its reaching variations' 0.2 m right, so a reaching one leaves the least to the arm (0.13 m against 0.28).
-    Played freely, the ball gets a forehand stroke and no reaching variation is even ranked."""
+    Played with no skill asked, the ball gets a forehand stroke and no reaching variation is ranked."""
     from sim_backend.ballistics.flight import BallState
     from sim_backend.wbc.stance import is_reach
 
-    player, d = _ready_player(library)
+    base, d = _ready_player(library)
+    player = WholeBodyPlayer(base.model, base.p, library, BallPhysics(), 0, 0.0, WbcPlayerConfig(reach=True))
+    player.reset(0.0, d)
     feet = player.feet_now(d)
     body = player.body_xy(d)
     states = [
@@ -667,8 +669,8 @@ def test_a_commanded_skill_the_feet_cannot_reach_in_time_is_played_by_a_reaching
     free = ch._ranked(states, 0.0, 0.0, feet, 0.0, None, player.lateral_sign, body)
     assert free and {c.choice.skill for c in free} <= {"forehand_push", "forehand_drive"}
     assert not any(is_reach(c.choice.stroke) for c in free)
-    # Switched off (WbcPlayerConfig.reach), the player's library has none.
-    off = WholeBodyPlayer(
-        player.model, player.p, library, BallPhysics(), 0, 0.0, WbcPlayerConfig(reach=False)
-    )
-    assert not any(is_reach(st) for ss in off.library.strokes.values() for st in ss)
+    # Off (the default, WbcPlayerConfig.reach): none is ranked, and the player's library has none.
+    assert not base.chooser.reaching
+    off = base.chooser._ranked(states, 0.0, 0.0, feet, 0.0, "backhand_push", base.lateral_sign, body)
+    assert off and not any(is_reach(c.choice.stroke) for c in off)
+    assert not any(is_reach(st) for ss in base.library.strokes.values() for st in ss)
