@@ -43,11 +43,10 @@ from sim_backend.wbc.segment import Blend, Segment
 from sim_backend.wbc.stance import (
     authored_shift,
     com_drop,
-    is_reach,
     paced_library,
     reach_steps,
+    split_reach,
     whole_body_library,
-    without_reach,
 )
 from sim_backend.wbc.track import ClipKinematics, ClipTrack, TrackSample, rotation_vector
 from sim_backend.world.body_world import FALL_PELVIS_Z_M, PlayerIndex
@@ -69,14 +68,8 @@ class WholeBodyPlayer:
         self.library = paced_library(
             whole_body_library(library) if config.feasible else library, dict(config.paces)
         )
-        # The reaching variations only for the chooser, for a commanded skill: everything else (serves, speed bounds)
-        # plays the usual strokes, so free play is what it was without them.
-        reach = (
-            {sk: [st for st in ss if is_reach(st)] for sk, ss in self.library.strokes.items()}
-            if config.reach
-            else {}
-        )
-        self.library = without_reach(self.library)
+        # The reaching variations only for the chooser (a commanded skill); serves and speed bounds play the usual.
+        self.library, reach = split_reach(self.library, config.reach)
         self.control = BallControl(self.library, physics, config.limits)
         self.planner = self.control.planner
         self.lateral_sign = -1.0 if library.config.handedness == "left" else 1.0

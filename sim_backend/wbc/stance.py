@@ -45,6 +45,12 @@ def without_reach(library: StrokeLibrary) -> StrokeLibrary:
     return StrokeLibrary(strokes, library.ready, library.config, library.footwork)
 
 
+def split_reach(library: StrokeLibrary, keep: bool) -> tuple[StrokeLibrary, dict[str, list[Stroke]]]:
+    """`library` without its reaching variations, and those per skill (none unless `keep`)."""
+    reach = {sk: [s for s in ss if is_reach(s)] for sk, ss in library.strokes.items()} if keep else {}
+    return without_reach(library), reach
+
+
 def authored_shift(stroke: Stroke) -> np.ndarray:
     """Where the feasible library played the clip against where it was authored (pushes: further back)."""
     if not is_feasible(stroke):
